@@ -1,0 +1,671 @@
+"""The mission state machine: a verified plan in, one wheel command per control cycle out.
+
+This is the thesis's mission loop (section 5.2, lines 3-10: for each action, forward drives
+until the position is reached, turn turns with the IMU) made safe and observable:
+
+- States are ``nav.types.RunState`` (the numbers are on the wire). Operator commands go
+  through ``command`` and are accepted or refused with a reason; every transition emits
+  an ``ExecutorEvent``. E-stop is accepted in every state and latched until RESET.
+- ``update`` is called every control cycle (~50 Hz) with the latest estimate, IMU yaw and
+  sensor health. The command is STOP in every state but RUNNING, and STOP on the same
+  update that a fault is found: no valid position for ``position_timeout_s`` (forward legs),
+  IMU silent for ``imu_timeout_s`` (forward and turn legs), a step over its timeout, an
+  overshoot past ``max_overshoot_m`` or a rover more than ``max_cross_track_m`` off its line.
+- Legs have absolute targets (``mission.plan_path``), so pausing and resuming continues
+  towards the same point, and errors do not accumulate from leg to leg.
+
+Headings: the site heading is the filtered IMU yaw plus an offset. The offset is the
+estimate's ``yaw_offset_rad`` when the filter knows it; otherwise it is fixed at START from
+the estimate's heading or, failing that, from the plan's start heading (the operator placed
+the rover as the mission says, as in the thesis).
+
+Pure like the rest of ``nav``: time comes in as ``t_s``; no clocks, ports or threads.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from enum import Enum
+
+from rover_tui.errors import ConfigError
+from rover_tui.nav.control import (
+    ControlParams,
+    LineDiagnostics,
+    LineFollower,
+    TurnController,
+    TurnDiagnostics,
+    YawFilter,
+    YawState,
+    line_errors,
+)
+from rover_tui.nav.geometry import angle_diff, wrap_angle
+from rover_tui.nav.mission import Leg, LegKind, Plan
+from rover_tui.nav.mission import plan_id as plan_id_of
+from rover_tui.nav.types import STOP, Estimate, OperatorCommand, Pose2D, RunState, WheelCommand
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorParams:
+    """Safety limits and timing of the mission state machine."""
+
+    position_timeout_s: float = 1.5
+    """No valid position fix for this long during a forward leg is a fault (s). The thesis's
+    fixes took ~0.8 s each, so this tolerates about one missed fix."""
+    imu_timeout_s: float = 0.25
+    """No IMU sample for this long during a forward or turn leg is a fault (s); the MTi-3
+    sends at 100 Hz."""
+    step_timeout_factor: float = 2.0
+    """A leg may take this many times its expected duration..."""
+    step_timeout_margin_s: float = 5.0
+    """...plus this (s), before it is a fault."""
+    start_tolerance_m: float = 0.25
+    """START is refused when the rover is farther than this from the plan's start (m)."""
+    stop_settle_s: float = 0.4
+    """After a forward stop, wait this long for the rover to stop rolling before measuring
+    the achieved error and starting the next leg (s)."""
+    overshoot_report_m: float = 0.01
+    """A forward leg that finds itself past its target by more than this when it stops
+    emits an OVERSHOOT event (m); smaller ones are estimate noise."""
+    max_overshoot_m: float = 0.10
+    """Overshooting a target by more than this (a late fix passed it) is a fault (m)."""
+    max_cross_track_m: float = 0.5
+    """Being farther than this from the leg's line is a fault (m)."""
+    max_dt_s: float = 0.1
+    """The rate limit never uses more than this as the time since the last command (s), so
+    a stalled loop cannot license a big PWM jump."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not math.isfinite(value) or value <= 0:
+                raise ConfigError(
+                    f"ExecutorParams.{f.name}: expected a finite value > 0, got {value!r}"
+                )
+
+
+@dataclass(frozen=True, slots=True)
+class SensorHealth:
+    """When the runner last had good data, on the same clock as ``t_s`` (None: never)."""
+
+    last_position_t_s: float | None = None
+    """Time of the last valid position fix / range update the estimate used."""
+    last_imu_t_s: float | None = None
+    """Time of the last IMU sample."""
+
+
+class EventKind(Enum):
+    LOADED = "loaded"
+    STARTED = "started"
+    STEP_STARTED = "step_started"
+    STEP_COMPLETED = "step_completed"
+    OVERSHOOT = "overshoot"
+    PAUSED = "paused"
+    RESUMED = "resumed"
+    ABORTED = "aborted"
+    ESTOPPED = "estopped"
+    RESET = "reset"
+    COMPLETED = "completed"
+    FAULT = "fault"
+
+
+class FaultKind(Enum):
+    POSITION_LOST = "position_lost"
+    IMU_SILENT = "imu_silent"
+    STEP_TIMEOUT = "step_timeout"
+    OVERSHOOT = "overshoot"
+    OFF_PATH = "off_path"
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorEvent:
+    t_s: float
+    kind: EventKind
+    message: str
+    step_index: int | None = None
+    """0-based index into the mission's steps."""
+    leg_index: int | None = None
+    along_track_error_m: float | None = None
+    """STEP_COMPLETED after a forward/goto: distance still to go (+ short, - past)."""
+    cross_track_error_m: float | None = None
+    heading_error_rad: float | None = None
+    """STEP_COMPLETED: achieved minus planned heading."""
+    fault: FaultKind | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class CommandResult:
+    accepted: bool
+    reason: str
+    """Why it was refused, or what happened."""
+    state: RunState
+    events: tuple[ExecutorEvent, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorOutput:
+    t_s: float
+    state: RunState
+    command: WheelCommand
+    """What to send to the motors this cycle: STOP unless RUNNING."""
+    step_index: int | None
+    step_count: int
+    leg_index: int | None
+    leg_count: int
+    leg: Leg | None
+    target: Pose2D | None
+    line: LineDiagnostics | None
+    turn: TurnDiagnostics | None
+    events: tuple[ExecutorEvent, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorSnapshot:
+    """A small view for telemetry and the TUI."""
+
+    state: RunState
+    plan_id: int | None
+    step_index: int | None
+    step_count: int
+    leg_index: int | None
+    leg_count: int
+    leg_kind: LegKind | None
+    target: Pose2D | None
+    cross_track_m: float | None
+    along_remaining_m: float | None
+    heading_error_rad: float | None
+    fault: FaultKind | None
+    fault_reason: str | None
+
+
+_RESETTABLE = (RunState.ESTOPPED, RunState.FAULT, RunState.ABORTED, RunState.COMPLETED)
+_LOADABLE = (RunState.IDLE, RunState.LOADED, RunState.COMPLETED, RunState.ABORTED, RunState.FAULT)
+
+
+class MissionExecutor:
+    """The mission state machine. One instance per rover; not thread-safe by design (the
+    runner's loop owns it)."""
+
+    def __init__(
+        self, params: ExecutorParams | None = None, control: ControlParams | None = None
+    ) -> None:
+        self.params = params if params is not None else ExecutorParams()
+        self.control = control if control is not None else ControlParams()
+        self._state = RunState.IDLE
+        self._plan: Plan | None = None
+        self._plan_id: int | None = None
+        self._yaw = YawFilter(self.control)
+        self._estimate: Estimate | None = None
+        self._health = SensorHealth()
+        self._offset_rad: float | None = None
+        self._last_t_s: float | None = None
+        self._last_motion_t_s: float | None = None  # last non-STOP command: standstill
+        self._last_cmd = STOP
+        self._fault: FaultKind | None = None
+        self._fault_reason: str | None = None
+        self._clear_run()
+
+    # -- state ----------------------------------------------------------------------------
+    @property
+    def state(self) -> RunState:
+        return self._state
+
+    @property
+    def plan(self) -> Plan | None:
+        return self._plan
+
+    @property
+    def plan_id(self) -> int | None:
+        return self._plan_id
+
+    def _clear_run(self) -> None:
+        self._leg_index: int | None = None
+        self._leg_started_t_s = 0.0
+        self._paused_total_s = 0.0
+        self._paused_at_t_s: float | None = None
+        self._settle_since_t_s: float | None = None
+        self._overshoot_m = 0.0
+        self._turn: TurnController | None = None
+        self._follower = LineFollower(self.control)
+        self._line_diag: LineDiagnostics | None = None
+        self._turn_diag: TurnDiagnostics | None = None
+        self._last_cmd = STOP
+
+    def _leg(self) -> Leg | None:
+        if self._plan is None or self._leg_index is None or self._leg_index >= len(self._plan.legs):
+            return None
+        return self._plan.legs[self._leg_index]
+
+    def _event(
+        self,
+        t_s: float,
+        kind: EventKind,
+        message: str,
+        *,
+        along_track_error_m: float | None = None,
+        cross_track_error_m: float | None = None,
+        heading_error_rad: float | None = None,
+        fault: FaultKind | None = None,
+    ) -> ExecutorEvent:
+        leg = self._leg()
+        return ExecutorEvent(
+            t_s,
+            kind,
+            message,
+            leg.step_index if leg is not None else None,
+            self._leg_index if leg is not None else None,
+            along_track_error_m,
+            cross_track_error_m,
+            heading_error_rad,
+            fault,
+        )
+
+    # -- operator side --------------------------------------------------------------------
+    def load(self, plan: Plan, plan_id: int, t_s: float) -> CommandResult:
+        """Load a verified plan. Refused while RUNNING, PAUSED or ESTOPPED, for an empty
+        plan, or when ``plan_id`` is not the CRC-32 of the plan's mission bytes."""
+        if self._state not in _LOADABLE:
+            why = "reset the e-stop first" if self._state is RunState.ESTOPPED else "abort it first"
+            return self._refuse(f"cannot load while {self._state.name}: {why}")
+        if not plan.legs:
+            return self._refuse("the plan has no legs")
+        expected = plan_id_of(plan.mission)
+        if plan_id != expected:
+            return self._refuse(
+                f"plan id 0x{plan_id:08x} does not match the plan (0x{expected:08x})"
+            )
+        self._plan, self._plan_id = plan, plan_id
+        self._clear_run()
+        self._fault = self._fault_reason = None
+        self._state = RunState.LOADED
+        name = plan.mission.name
+        event = self._event(
+            t_s,
+            EventKind.LOADED,
+            f"loaded {name!r}: {len(plan.mission.steps)} steps, "
+            f"{len(plan.legs)} legs, plan 0x{plan_id:08x}",
+        )
+        return CommandResult(True, "loaded", self._state, (event,))
+
+    def _refuse(self, reason: str) -> CommandResult:
+        return CommandResult(False, reason, self._state)
+
+    def command(
+        self, cmd: OperatorCommand, t_s: float, plan_id: int | None = None
+    ) -> CommandResult:
+        """Apply an operator command; ``plan_id`` is required for START."""
+        if cmd is OperatorCommand.ESTOP:
+            if self._state is RunState.ESTOPPED:
+                return CommandResult(True, "already e-stopped", self._state)
+            was = self._state
+            self._state = RunState.ESTOPPED
+            event = self._event(t_s, EventKind.ESTOPPED, f"emergency stop (was {was.name})")
+            self._last_cmd = STOP
+            return CommandResult(True, "e-stopped", self._state, (event,))
+        if cmd is OperatorCommand.START:
+            return self._start(t_s, plan_id)
+        if cmd is OperatorCommand.PAUSE:
+            if self._state is not RunState.RUNNING:
+                return self._refuse(f"cannot pause while {self._state.name}: nothing is running")
+            self._state = RunState.PAUSED
+            self._paused_at_t_s = t_s
+            self._last_cmd = STOP
+            return CommandResult(
+                True, "paused", self._state, (self._event(t_s, EventKind.PAUSED, "paused"),)
+            )
+        if cmd is OperatorCommand.RESUME:
+            if self._state is not RunState.PAUSED:
+                return self._refuse(f"cannot resume while {self._state.name}: not paused")
+            if self._paused_at_t_s is not None:
+                paused = max(0.0, t_s - self._paused_at_t_s)
+                self._paused_total_s += paused
+                if self._settle_since_t_s is not None:
+                    self._settle_since_t_s += paused
+            self._paused_at_t_s = None
+            self._state = RunState.RUNNING
+            return CommandResult(
+                True,
+                "resumed",
+                self._state,
+                (self._event(t_s, EventKind.RESUMED, "resumed towards the same target"),),
+            )
+        if cmd is OperatorCommand.ABORT:
+            if self._state not in (RunState.RUNNING, RunState.PAUSED):
+                return self._refuse(f"cannot abort while {self._state.name}: nothing is running")
+            self._state = RunState.ABORTED
+            self._last_cmd = STOP
+            return CommandResult(
+                True, "aborted", self._state, (self._event(t_s, EventKind.ABORTED, "aborted"),)
+            )
+        if cmd is OperatorCommand.RESET:
+            if self._state not in _RESETTABLE:
+                return self._refuse(
+                    f"cannot reset while {self._state.name}: only after e-stop, fault, "
+                    "abort or completion"
+                )
+            cleared: RunState = self._state
+            self._state = RunState.LOADED if self._plan is not None else RunState.IDLE
+            self._clear_run()
+            self._fault = self._fault_reason = None
+            event = self._event(
+                t_s, EventKind.RESET, f"reset from {cleared.name} to {self._state.name}"
+            )
+            return CommandResult(True, f"reset to {self._state.name}", self._state, (event,))
+        return self._refuse(f"unknown command {cmd!r}")
+
+    def _start(self, t_s: float, plan_id_: int | None) -> CommandResult:
+        if self._state is not RunState.LOADED or self._plan is None:
+            return self._refuse(
+                f"cannot start while {self._state.name}: load a plan (or reset) first"
+            )
+        if plan_id_ is None:
+            return self._refuse("START needs the id of the plan the operator saw")
+        if plan_id_ != self._plan_id:
+            return self._refuse(
+                f"plan id 0x{plan_id_:08x} is not the loaded plan 0x{self._plan_id or 0:08x}"
+            )
+        stale = self._stale_sensors(t_s, need_position=True, need_imu=True)
+        if stale is not None:
+            return self._refuse(f"cannot start: {stale[1]}")
+        est = self._estimate
+        yaw = self._yaw.state
+        assert est is not None and yaw is not None  # _stale_sensors checked both
+        start = self._plan.start
+        off_m = math.hypot(est.x_m - start.x_m, est.y_m - start.y_m)
+        if off_m > self.params.start_tolerance_m:
+            return self._refuse(
+                f"cannot start: the rover is {off_m * 100:.0f} cm from the plan's start "
+                f"({start.x_m * 100:.0f}, {start.y_m * 100:.0f}) cm; limit "
+                f"{self.params.start_tolerance_m * 100:.0f} cm"
+            )
+        if est.yaw_offset_rad is not None:
+            self._offset_rad = est.yaw_offset_rad
+        elif est.heading_rad is not None:
+            self._offset_rad = angle_diff(est.heading_rad, yaw.yaw_wrapped_rad)
+        else:
+            self._offset_rad = angle_diff(start.heading_rad, yaw.yaw_wrapped_rad)
+        self._clear_run()
+        self._state = RunState.RUNNING
+        events = [self._event(t_s, EventKind.STARTED, f"started {self._plan.mission.name!r}")]
+        events.extend(self._begin_leg(0, t_s))
+        return CommandResult(True, "started", self._state, tuple(events))
+
+    # -- control cycle --------------------------------------------------------------------
+    def update(
+        self, t_s: float, estimate: Estimate | None, imu_yaw_rad: float | None, health: SensorHealth
+    ) -> ExecutorOutput:
+        """One control cycle. ``estimate``/``imu_yaw_rad`` may be None when nothing new
+        arrived: the last ones are kept, and ``health`` decides whether they are stale."""
+        dt = (
+            0.0
+            if self._last_t_s is None
+            else min(self.params.max_dt_s, max(0.0, t_s - self._last_t_s))
+        )
+        self._last_t_s = t_s
+        if imu_yaw_rad is not None and math.isfinite(imu_yaw_rad):
+            still = self._last_motion_t_s is None or (
+                t_s - self._last_motion_t_s >= self.control.standstill_after_s
+            )
+            self._yaw.update(imu_yaw_rad, t_s, still)
+        if estimate is not None and math.isfinite(estimate.x_m) and math.isfinite(estimate.y_m):
+            self._estimate = estimate
+            offset = estimate.yaw_offset_rad
+            if self._state is RunState.RUNNING and offset is not None and math.isfinite(offset):
+                # Keep the offset continuous: a filter that wraps it from +pi to -pi must
+                # not make the site heading (and a turn's remaining angle) jump by 2 pi.
+                current = self._offset_rad if self._offset_rad is not None else offset
+                self._offset_rad = current + angle_diff(offset, current)
+        self._health = health
+        events: list[ExecutorEvent] = []
+        command = STOP
+        if self._state is RunState.RUNNING:
+            command = self._run(t_s, dt, events)
+        self._last_cmd = command
+        if not command.is_stop:
+            self._last_motion_t_s = t_s
+        return self._output(t_s, command, events)
+
+    def _output(
+        self, t_s: float, command: WheelCommand, events: list[ExecutorEvent]
+    ) -> ExecutorOutput:
+        leg = self._leg()
+        plan = self._plan
+        return ExecutorOutput(
+            t_s,
+            self._state,
+            command,
+            leg.step_index if leg is not None else None,
+            len(plan.mission.steps) if plan is not None else 0,
+            self._leg_index if leg is not None else None,
+            len(plan.legs) if plan is not None else 0,
+            leg,
+            leg.end if leg is not None else None,
+            self._line_diag if leg is not None and leg.kind is LegKind.FORWARD else None,
+            self._turn_diag if leg is not None and leg.kind is LegKind.TURN else None,
+            tuple(events),
+        )
+
+    def snapshot(self) -> ExecutorSnapshot:
+        leg = self._leg()
+        line = self._line_diag if leg is not None and leg.kind is LegKind.FORWARD else None
+        heading_error: float | None = None
+        if line is not None:
+            heading_error = line.heading_error_rad
+        elif leg is not None and leg.kind is LegKind.TURN and self._turn_diag is not None:
+            heading_error = self._turn_diag.remaining_rad
+        plan = self._plan
+        return ExecutorSnapshot(
+            self._state,
+            self._plan_id,
+            leg.step_index if leg is not None else None,
+            len(plan.mission.steps) if plan is not None else 0,
+            self._leg_index if leg is not None else None,
+            len(plan.legs) if plan is not None else 0,
+            leg.kind if leg is not None else None,
+            leg.end if leg is not None else None,
+            line.cross_track_m if line is not None else None,
+            line.along_remaining_m if line is not None else None,
+            heading_error,
+            self._fault,
+            self._fault_reason,
+        )
+
+    # -- internals ------------------------------------------------------------------------
+    def _heading(self, yaw: YawState) -> float:
+        """Continuous site heading: filtered unwrapped yaw + offset."""
+        return yaw.yaw_rad + (self._offset_rad or 0.0)
+
+    def _stale_sensors(
+        self, t_s: float, *, need_position: bool, need_imu: bool
+    ) -> tuple[FaultKind, str] | None:
+        h = self._health
+        p = self.params
+        if need_position:
+            if self._estimate is None or h.last_position_t_s is None:
+                return FaultKind.POSITION_LOST, "no position estimate yet"
+            age = t_s - h.last_position_t_s
+            if age > p.position_timeout_s:
+                return (
+                    FaultKind.POSITION_LOST,
+                    f"no valid position fix for {age:.2f} s (limit {p.position_timeout_s} s)",
+                )
+        if need_imu:
+            if self._yaw.state is None or h.last_imu_t_s is None:
+                return FaultKind.IMU_SILENT, "no IMU yaw yet"
+            age = t_s - h.last_imu_t_s
+            if age > p.imu_timeout_s:
+                return (
+                    FaultKind.IMU_SILENT,
+                    f"IMU silent for {age:.2f} s (limit {p.imu_timeout_s} s)",
+                )
+        return None
+
+    def _expected_s(self, leg: Leg) -> float:
+        c = self.control
+        if leg.kind is LegKind.FORWARD:
+            ramp_s = max(c.left_base_pct / c.left_rate_pct_s, c.right_base_pct / c.right_rate_pct_s)
+            return leg.distance_m / max(leg.speed_m_s, 1e-3) + ramp_s + self.params.stop_settle_s
+        if leg.kind is LegKind.TURN:
+            return abs(leg.turn_rad) / c.nominal_turn_rate_rad_s + c.turn_settle_s + 1.0
+        return leg.duration_s
+
+    def timeout_s(self, leg: Leg) -> float:
+        """How long ``leg`` may take before it is a STEP_TIMEOUT fault."""
+        return (
+            self.params.step_timeout_factor * self._expected_s(leg)
+            + self.params.step_timeout_margin_s
+        )
+
+    def _elapsed(self, t_s: float) -> float:
+        return t_s - self._leg_started_t_s - self._paused_total_s
+
+    def _begin_leg(self, index: int, t_s: float) -> list[ExecutorEvent]:
+        assert self._plan is not None
+        previous = self._leg()
+        self._leg_index = index
+        self._leg_started_t_s = t_s
+        self._paused_total_s = 0.0
+        self._settle_since_t_s = None
+        self._overshoot_m = 0.0
+        self._turn = None
+        self._line_diag = None
+        self._turn_diag = None
+        leg = self._plan.legs[index]
+        if previous is not None and previous.step_index == leg.step_index:
+            return []  # the second leg of a goto: the step has already started
+        step = self._plan.mission.steps[leg.step_index]
+        return [
+            self._event(
+                t_s,
+                EventKind.STEP_STARTED,
+                f"step {leg.step_index + 1} of "
+                f"{len(self._plan.mission.steps)}: {type(step).__name__.lower()}",
+            )
+        ]
+
+    def _fault_now(
+        self, t_s: float, kind: FaultKind, reason: str, events: list[ExecutorEvent]
+    ) -> WheelCommand:
+        leg = self._leg()
+        where = f"step {leg.step_index + 1}: " if leg is not None else ""
+        self._state = RunState.FAULT
+        self._fault, self._fault_reason = kind, where + reason
+        events.append(self._event(t_s, EventKind.FAULT, where + reason, fault=kind))
+        return STOP
+
+    def _run(self, t_s: float, dt: float, events: list[ExecutorEvent]) -> WheelCommand:
+        assert self._plan is not None
+        # At most two passes: a finished leg hands over to the next one in the same cycle.
+        for _ in range(2):
+            leg = self._leg()
+            assert leg is not None
+            stale = self._stale_sensors(
+                t_s,
+                need_position=leg.kind is LegKind.FORWARD,
+                need_imu=leg.kind is not LegKind.WAIT,
+            )
+            if stale is not None:
+                return self._fault_now(t_s, stale[0], stale[1], events)
+            elapsed = self._elapsed(t_s)
+            limit = self.timeout_s(leg)
+            if elapsed > limit:
+                return self._fault_now(
+                    t_s,
+                    FaultKind.STEP_TIMEOUT,
+                    f"leg {self._leg_index} took {elapsed:.1f} s (timeout {limit:.1f} s)",
+                    events,
+                )
+            done: ExecutorEvent | None = None
+            if leg.kind is LegKind.FORWARD:
+                command, done = self._run_forward(leg, t_s, dt, events)
+            elif leg.kind is LegKind.TURN:
+                command, done = self._run_turn(leg, t_s, dt)
+            else:
+                command = STOP
+                if elapsed >= leg.duration_s:
+                    done = self._event(
+                        t_s, EventKind.STEP_COMPLETED, f"waited {leg.duration_s:g} s"
+                    )
+            if self._state is not RunState.RUNNING or done is None:
+                return command
+            assert self._leg_index is not None
+            last = self._leg_index + 1 >= len(self._plan.legs)
+            if last or self._plan.legs[self._leg_index + 1].step_index != leg.step_index:
+                events.append(done)  # a goto's turn leg does not complete its step
+            if last:
+                self._state = RunState.COMPLETED
+                events.append(
+                    self._event(t_s, EventKind.COMPLETED, f"completed {self._plan.mission.name!r}")
+                )
+                return STOP
+            events.extend(self._begin_leg(self._leg_index + 1, t_s))
+        return STOP
+
+    def _run_forward(
+        self, leg: Leg, t_s: float, dt: float, events: list[ExecutorEvent]
+    ) -> tuple[WheelCommand, ExecutorEvent | None]:
+        """(command, the completion event once the leg is done)."""
+        est, yaw = self._estimate, self._yaw.state
+        assert est is not None and yaw is not None
+        heading = wrap_angle(self._heading(yaw))
+        if self._settle_since_t_s is None:
+            out = self._follower.update(leg, est, heading, t_s, self._last_cmd, dt)
+            self._line_diag = out.diagnostics
+            if abs(out.diagnostics.cross_track_m) > self.params.max_cross_track_m:
+                reason = (
+                    f"{abs(out.diagnostics.cross_track_m) * 100:.0f} cm off the line (limit "
+                    f"{self.params.max_cross_track_m * 100:.0f} cm)"
+                )
+                return self._fault_now(t_s, FaultKind.OFF_PATH, reason, events), None
+            if not out.arrived:
+                return out.command, None
+            self._settle_since_t_s = t_s
+            self._overshoot_m = out.overshoot_m
+            if out.overshoot_m > self.params.overshoot_report_m:
+                msg = f"passed the target by {out.overshoot_m * 100:.1f} cm before stopping"
+                if out.overshoot_m > self.params.max_overshoot_m:
+                    return self._fault_now(t_s, FaultKind.OVERSHOOT, msg, events), None
+                events.append(
+                    self._event(t_s, EventKind.OVERSHOOT, msg, along_track_error_m=-out.overshoot_m)
+                )
+            return STOP, None
+        diag = line_errors(leg, est, heading, t_s, self.control, self._follower.trim)
+        self._line_diag = diag
+        if t_s - self._settle_since_t_s < self.params.stop_settle_s:
+            return STOP, None
+        return STOP, (
+            self._event(
+                t_s,
+                EventKind.STEP_COMPLETED,
+                f"reached ({leg.end.x_m * 100:.1f}, {leg.end.y_m * 100:.1f}) cm, "
+                f"{diag.along_remaining_m * 100:+.1f} cm along, "
+                f"{diag.cross_track_m * 100:+.1f} cm across",
+                along_track_error_m=diag.along_remaining_m,
+                cross_track_error_m=diag.cross_track_m,
+                heading_error_rad=angle_diff(heading, leg.end.heading_rad),
+            )
+        )
+
+    def _run_turn(
+        self, leg: Leg, t_s: float, dt: float
+    ) -> tuple[WheelCommand, ExecutorEvent | None]:
+        yaw = self._yaw.state
+        assert yaw is not None
+        heading = self._heading(yaw)
+        if self._turn is None:
+            # Turn as written (270 stays 270), corrected by where the rover actually points,
+            # so it ends on the plan's absolute heading.
+            rotation = leg.turn_rad + angle_diff(leg.start.heading_rad, wrap_angle(heading))
+            self._turn = TurnController(self.control, heading + rotation)
+        out = self._turn.update(heading, yaw.rate_rad_s, t_s, self._last_cmd, dt)
+        self._turn_diag = out.diagnostics
+        if not out.done:
+            return out.command, None
+        error = angle_diff(wrap_angle(heading), leg.end.heading_rad)
+        return STOP, self._event(
+            t_s,
+            EventKind.STEP_COMPLETED,
+            f"turned to {math.degrees(leg.end.heading_rad):.1f} deg "
+            f"({math.degrees(error):+.2f} deg)",
+            heading_error_rad=error,
+        )

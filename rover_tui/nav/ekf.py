@@ -1,0 +1,998 @@
+"""Our mode: a tightly coupled range EKF with IMU yaw and wheel commands in the prediction.
+
+This module owns the filter the rover drives on. It replaces the thesis's chain (average six
+FRE readings per anchor, one LLS fix, a linear KF: ``kf_thesis``) by one extended Kalman
+filter (filterpy's ``ExtendedKalmanFilter``) that takes every single range as it arrives,
+so there is no averaging delay and no waiting for all anchors. It is pure: time comes in as
+``t_s``, inputs are never modified, verdicts and estimates are frozen.
+
+State and models
+----------------
+``x = [x_m, y_m, v_m_s, delta_rad]``: position of the UWB antenna in the site frame, forward
+speed along the heading (signed), and the offset between the IMU's yaw and the site frame,
+``psi = yaw_imu + delta``. The IMU yaw is an *input*, not a state: it is much better than
+anything the ranges say about heading (1 deg white noise at 100 Hz), and it only needs the
+slowly varying offset delta, which the ranges make observable while the rover drives.
+
+Prediction over ``dt`` (segments split at wheel-command changes)::
+
+    u      = R(delta) m                 m: mean of the unit vectors of the IMU yaw samples
+                                           over the interval (handles turns between ranges)
+    d      = v dt                       (random walk), or, during a command transition,
+    d      = v_t dt + (v - v_t) tau (1 - a),  a = exp(-dt / tau)      (first-order drivetrain)
+    x'     = x + d u_x,   y' = y + d u_y
+    v'     = v            (random walk) or  v_t + (v - v_t) a       (relaxing to target v_t)
+    delta' = delta        (slow random walk)
+    F = df/dx,  P' = F P F' + Q                                                         (2)
+    Q = diag(q_pos dt, q_pos dt, q_v dt [+ (1 - a^2) var(v_t)], q_delta dt)
+        + d^2 sigma_yaw^2 / n  along the normal of u     (IMU yaw noise moves the track sideways)
+
+The wheel command picks the mode: both zero -> STOPPED, opposite signs -> TURNING in place,
+otherwise DRIVING. On STOPPED/TURNING the speed relaxes to 0 and, once the drivetrain has
+settled (``zupt_settle_s``), a zero-velocity pseudo-measurement ``v = 0`` (sigma
+``zupt_sigma_m_s``) keeps it there, so a stopped or turning rover cannot drift. It is
+applied at a predict whenever it still says something (var(v) > 2 sigma^2 or |v| > sigma,
+``zupt_needed``: every ~7th range at 113 Hz), which pins v as well as every time would. On a change to DRIVING the speed relaxes to ``gain * mean PWM`` where the gain (m/s
+per %) is learnt from the end of the previous driving segment (the first time:
+``nominal_speed_m_s``, the thesis's 7 cm/s, with ``nominal_speed_std_m_s``).
+
+Range update, 3-D geometry (anchor height minus rover antenna height = ``dz``)::
+
+    h(x) = sqrt((x - ax)^2 + (y - ay)^2 + dz^2),   H = [(x - ax)/h, (y - ay)/h, 0, 0]
+    y = z - h(x),  S = H P H' + R,  NIS = y^2 / S                                       (3)
+    K = P H' / S,  x = x + K y,  P = (I - K H) P (I - K H)' + K R K'     (4-6, Joseph form)
+
+Gate (never a lock-out)
+-----------------------
+A range is rejected when ``NIS > chi2.ppf(gate_probability, 1)`` (``"gate"``). After
+``gate_reopen_count`` consecutive rejections of one anchor, its next range is accepted with
+R inflated so that it sits exactly on the gate (``"gate_reopened"``): a bounded pull, so a
+persistent NLOS bias cannot drag the estimate but a filter that is wrong keeps being
+corrected. When more than half of the anchors are each in a streak of at least
+``gate_reset_streak`` rejections, the filter is lost (one biased anchor cannot do that; a
+kidnapped or slipped rover does, even if one anchor happens to agree): the position (and
+speed) covariance is inflated until the innovation is 1 sigma, the range is accepted
+(``"gate_reset"``) and every streak restarts. While the position std exceeds
+``gate_open_position_std_m`` no gate is applied (``"gate_open"``): an uncertain filter
+cannot judge a range. Unknown anchors, non-finite or non-positive ranges and sigmas, and
+ranges before ``initialize`` are reported (``"unknown_anchor"``, ``"invalid"``,
+``"not_initialized"``), never raised: they are remote data.
+
+Time and latency
+----------------
+Each measurement carries the time it was taken. A range newer than the filter is processed
+after predicting to its time. One older than the filter by at most ``late_window_s`` is
+processed at the filter time with R inflated by the motion over the lag,
+``(|v| lag)^2 + P_vv lag^2`` (``"late"``); older ones are dropped (``"stale"``). IMU yaw
+samples and wheel commands are only buffered (``add_imu_yaw``, ``set_wheels``: no matrix
+work), and consumed by the next predict, so the filter runs once per range (113 Hz), not
+per IMU sample. ``estimate(now_s)`` extrapolates to ``now_s`` through the buffered inputs
+without changing the filter: that is what the controller should stop on.
+
+Heading prior
+-------------
+With a start heading and an IMU yaw, ``delta0 = heading - yaw`` with
+``heading_prior_std_rad`` (5 deg). Without, delta is unknown (the IMU's yaw reference is
+arbitrary to the site, e.g. magnetic north), and an EKF linearised at a wrong delta can
+diverge: the filter then tracks position alone (a random walk at the nominal speed) until
+the rover has driven ``bootstrap_distance_m`` in one DRIVING segment, sets delta from the
+track direction minus the mean IMU yaw, and from then on estimates delta as above.
+
+Estimate
+--------
+``(vx, vy) = v (cos psi, sin psi)``; its covariance is ``J P J'`` with ``J`` the Jacobian of
+``(x, y, v cos psi, v sin psi)`` in ``(x, y, v, delta)``, plus the IMU yaw noise on psi.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from enum import Enum, StrEnum
+from statistics import NormalDist
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from numpy.typing import NDArray
+
+from rover_tui.errors import ConfigError, Issue
+from rover_tui.nav.geometry import wrap_angle
+from rover_tui.nav.site import Site
+from rover_tui.nav.trilateration import LocateResult
+from rover_tui.nav.types import STOP, Estimate, WheelCommand
+
+FloatArray = NDArray[np.float64]
+
+IX, IY, IV, ID = 0, 1, 2, 3  # state indices: x, y, v, delta
+DIM_X = 4
+# While delta is unknown the track direction is too: the position random walk assumes the
+# rover keeps a direction for about this long (so its step is ~ speed * 1 s per sqrt(s)).
+UNKNOWN_HEADING_CORRELATION_S = 1.0
+# A driving segment teaches the PWM -> speed gain only if it lasted this long (settled speed).
+GAIN_LEARN_MIN_S = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class EkfParams:
+    """Tuning of ``RangeEkf``; SI units, noise densities per sqrt(second)."""
+
+    range_sigma_m: float = 0.023
+    """Default range std when ``update_range`` gets none (P410 at PII 5, spec: ~2.3 cm)."""
+    position_noise_m_sqrt_s: float = 0.001
+    """Position random walk: wheel slip, antenna lever arm, model error."""
+    speed_noise_m_s_sqrt_s: float = 0.004
+    """Speed random walk: the cruise speed wanders with load and the PWM heading loop."""
+    yaw_offset_noise_rad_sqrt_s: float = math.radians(0.05)
+    """IMU yaw drift against the site frame (MTi-3 indoors: a fraction of a deg per min)."""
+    imu_yaw_sigma_rad: float = math.radians(1.0)
+    """White noise of one IMU yaw sample (MTi-3 spec: 1 deg)."""
+    drivetrain_tau_s: float = 0.07
+    """Time constant of the speed's response to a new command (Rover 5: ~0.15 s to 7 cm/s)."""
+    transition_s: float = 0.5
+    """How long after a command change the speed relaxes to the target (then random walk)."""
+    nominal_speed_m_s: float = 0.07
+    """First guess of the speed on a forward command (thesis: 7 cm/s)."""
+    nominal_speed_std_m_s: float = 0.03
+    learned_speed_std_m_s: float = 0.01
+    """Spread of the cruise speed between legs once the PWM->speed gain has been learnt."""
+    speed_change_fraction: float = 0.2
+    """A mean PWM change beyond this fraction while driving counts as a new transition."""
+    zupt_settle_s: float = 0.3
+    """Delay after a stop / turn-in-place command before the zero-velocity update applies."""
+    zupt_sigma_m_s: float = 0.001
+    gate_probability: float = 0.999
+    """chi-square(1) probability of the NIS gate: 0.999 -> NIS 10.8 (3.3 sigma)."""
+    gate_reopen_count: int = 10
+    """Consecutive rejections of one anchor before its next range is accepted (softly)."""
+    gate_reset_streak: int = 3
+    """When more than half of the anchors are each in a streak of this many consecutive
+    rejections, the filter (not the anchors) is wrong: P is inflated and the range used."""
+    gate_open_position_std_m: float = 0.25
+    """Above this position std the gate is not applied."""
+    late_window_s: float = 0.1
+    """Ranges up to this much older than the filter are used (R inflated); older dropped."""
+    initial_position_std_m: float = 0.05
+    """Position std at initialisation when no fix covariance is given."""
+    heading_prior_std_rad: float = math.radians(5.0)
+    """Std of delta when a start heading is given (how well the rover is placed)."""
+    bootstrap_distance_m: float = 0.15
+    """Straight travel needed to set delta from the track when no start heading is given."""
+    min_bootstrap_std_rad: float = math.radians(2.0)
+
+    def __post_init__(self) -> None:
+        issues: list[Issue] = []
+        for name in (
+            "range_sigma_m",
+            "drivetrain_tau_s",
+            "zupt_sigma_m_s",
+            "gate_open_position_std_m",
+            "initial_position_std_m",
+            "heading_prior_std_rad",
+            "bootstrap_distance_m",
+            "nominal_speed_std_m_s",
+            "learned_speed_std_m_s",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                issues.append(Issue(f"must be finite and > 0, got {v!r}", field=name))
+        for name in (
+            "position_noise_m_sqrt_s",
+            "speed_noise_m_s_sqrt_s",
+            "yaw_offset_noise_rad_sqrt_s",
+            "imu_yaw_sigma_rad",
+            "transition_s",
+            "zupt_settle_s",
+            "late_window_s",
+            "speed_change_fraction",
+            "min_bootstrap_std_rad",
+            "nominal_speed_m_s",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                issues.append(Issue(f"must be finite and >= 0, got {v!r}", field=name))
+        if not 0.0 < self.gate_probability < 1.0:
+            issues.append(
+                Issue(f"must be in (0, 1), got {self.gate_probability!r}", field="gate_probability")
+            )
+        for name in ("gate_reopen_count", "gate_reset_streak"):
+            if getattr(self, name) < 1:
+                issues.append(Issue(f"must be >= 1, got {getattr(self, name)!r}", field=name))
+        if issues:
+            raise ConfigError(issues)
+
+    @property
+    def gate_nis(self) -> float:
+        # chi-square with 1 dof is a squared standard normal: ppf(p) = z((1 + p) / 2)^2.
+        return NormalDist().inv_cdf(0.5 * (1.0 + self.gate_probability)) ** 2
+
+
+class MotionMode(Enum):
+    STOPPED = "stopped"
+    TURNING = "turning"  # in place: left and right of opposite signs
+    DRIVING = "driving"
+
+
+def motion_mode(wheels: WheelCommand) -> MotionMode:
+    """Classify a wheel command (see the module docstring)."""
+    if wheels.left_pct == 0.0 and wheels.right_pct == 0.0:
+        return MotionMode.STOPPED
+    if wheels.left_pct * wheels.right_pct < 0.0:
+        return MotionMode.TURNING
+    return MotionMode.DRIVING
+
+
+def mean_pct(wheels: WheelCommand) -> float:
+    return 0.5 * (wheels.left_pct + wheels.right_pct)
+
+
+class Reason(StrEnum):
+    """Why a range was used or not; shown in the TUI's range table."""
+
+    OK = "ok"
+    LATE = "late"  # accepted, taken before the filter time (R inflated)
+    GATE = "gate"  # rejected: NIS above the gate
+    GATE_REOPENED = "gate_reopened"  # accepted on the gate's edge after repeated rejections
+    GATE_RESET = "gate_reset"  # accepted after inflating P (all anchors rejected)
+    GATE_OPEN = "gate_open"  # accepted without gating: the filter is too uncertain
+    STALE = "stale"  # dropped: older than the late window
+    UNKNOWN_ANCHOR = "unknown_anchor"
+    INVALID = "invalid"  # non-finite or non-positive range or sigma
+    NOT_INITIALIZED = "not_initialized"
+
+
+@dataclass(frozen=True, slots=True)
+class RangeInnovation:
+    """The verdict on one range: what was measured, predicted, and what the filter did."""
+
+    anchor_id: int
+    t_s: float  # when the range was taken
+    measured_m: float
+    predicted_m: float  # h(x) at the filter's prior (nan when not computed)
+    innovation_m: float  # measured - predicted
+    innovation_std_m: float  # sqrt(S)
+    nis: float  # innovation^2 / S
+    accepted: bool
+    reason: Reason
+    sigma_m: float  # range std used (after any inflation)
+    late_s: float = 0.0  # filter time minus t_s when the range was late
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedTarget:
+    """The drivetrain's commanded speed while a transition lasts (None: random walk)."""
+
+    target_m_s: float | None = None
+    var_m2_s2: float = 0.0
+
+
+RANDOM_WALK = SpeedTarget(None, 0.0)  # no transition under way: v is a random walk
+
+
+# -- pure steps (STYLE.md): tested to agree with RangeEkf -------------------------------------
+
+
+def motion_step(
+    x: FloatArray,
+    dt_s: float,
+    dir_imu: tuple[float, float, int],
+    target: SpeedTarget,
+    params: EkfParams,
+    heading_known: bool = True,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The motion model over ``dt_s``: returns (f(x), F = df/dx, Q); inputs untouched.
+
+    ``dir_imu = (c, s, n)``: mean of cos and sin of the ``n`` IMU yaw samples over the
+    interval, in the IMU frame (not normalised: a turn within the interval shortens it).
+    """
+    px, py, v, delta = x.tolist()
+    c_imu, s_imu, n = dir_imu
+    cd, sd = math.cos(delta), math.sin(delta)
+    ux = c_imu * cd - s_imu * sd  # u = R(delta) m
+    uy = c_imu * sd + s_imu * cd
+    tau = params.drivetrain_tau_s
+    q_v = params.speed_noise_m_s_sqrt_s**2 * dt_s
+    if target.target_m_s is not None:
+        vt = target.target_m_s
+        a = math.exp(-dt_s / tau)
+        b = tau * (1.0 - a)  # d(distance)/dv
+        dist = vt * dt_s + (v - vt) * b
+        v_new = vt + (v - vt) * a
+        q_v += (1.0 - a * a) * target.var_m2_s2
+    else:
+        a, b = 1.0, dt_s
+        dist = v * dt_s
+        v_new = v
+    q_pos = params.position_noise_m_sqrt_s**2 * dt_s
+    q_delta = params.yaw_offset_noise_rad_sqrt_s**2 * dt_s
+    if heading_known:
+        # IMU yaw noise (averaged over n samples) moves the track along the normal of u.
+        norm = math.sqrt(ux * ux + uy * uy)
+        q_side = dist * dist * params.imu_yaw_sigma_rad**2 / max(n, 1)
+        nx, ny = (-uy / norm, ux / norm) if norm > 0.0 else (0.0, 0.0)
+        Qxy = q_side * nx * ny
+        x_new = np.array([px + dist * ux, py + dist * uy, v_new, delta])
+        F = np.array(
+            [
+                [1.0, 0.0, b * ux, -dist * uy],
+                [0.0, 1.0, b * uy, dist * ux],
+                [0.0, 0.0, a, 0.0],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        )
+        Q = np.array(
+            [
+                [q_pos + q_side * nx * nx, Qxy, 0.0, 0.0],
+                [Qxy, q_pos + q_side * ny * ny, 0.0, 0.0],
+                [0.0, 0.0, q_v, 0.0],
+                [0.0, 0.0, 0.0, q_delta],
+            ]
+        )
+        return x_new, F, Q
+    # Direction unknown: the position is a random walk at the current speed (per axis half
+    # the squared distance covered in UNKNOWN_HEADING_CORRELATION_S), v and delta stay out.
+    speed = max(abs(v), abs(target.target_m_s or 0.0))
+    q_walk = q_pos + 0.5 * speed * speed * dt_s * UNKNOWN_HEADING_CORRELATION_S
+    x_new = np.array([px, py, v_new, delta])
+    F = np.array(
+        [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, a, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    )
+    Q = np.diag([q_walk, q_walk, q_v, q_delta])
+    return x_new, F, Q
+
+
+def ekf_predict(
+    x: FloatArray,
+    P: FloatArray,
+    dt_s: float,
+    dir_imu: tuple[float, float, int],
+    target: SpeedTarget,
+    params: EkfParams,
+    heading_known: bool = True,
+) -> tuple[FloatArray, FloatArray]:
+    """One EKF predict: x = f(x) (1), P = F P F' + Q (2). Returns new arrays."""
+    x_new, F, Q = motion_step(x, dt_s, dir_imu, target, params, heading_known)
+    return x_new, F @ P @ F.T + Q
+
+
+_I4 = np.eye(DIM_X)
+_I4.flags.writeable = False
+
+
+def joseph_scalar_update(
+    x: FloatArray, P: FloatArray, H: FloatArray, y: float, R: float
+) -> tuple[FloatArray, FloatArray]:
+    """Scalar-measurement update with row ``H`` (shape (4,)): (4)-(6), Joseph form."""
+    PHt = P @ H
+    S = float(H @ PHt) + R
+    K = PHt / S  # (4)
+    x_post = x + K * y  # (5)
+    I_KH = _I4 - np.outer(K, H)
+    P_post = I_KH @ P @ I_KH.T + np.outer(K, K) * R  # (6)
+    return x_post, P_post
+
+
+def zupt_update(x: FloatArray, P: FloatArray, sigma_m_s: float) -> tuple[FloatArray, FloatArray]:
+    """Zero-velocity pseudo-measurement ``v = 0`` (H = e_v, std ``sigma_m_s``), Joseph form.
+
+    The same as ``joseph_scalar_update`` with H = e_v, written out because it runs at every
+    predict while the rover stands or turns: I - K H is the identity with column v minus K.
+    """
+    R = sigma_m_s * sigma_m_s
+    K = P[:, IV] / (float(P[IV, IV]) + R)  # (4)
+    x_post = x - K * float(x[IV])  # (5), y = 0 - v
+    I_KH = _I4.copy()
+    I_KH[:, IV] -= K
+    P_post = I_KH @ P @ I_KH.T + np.outer(K, K) * R  # (6)
+    return x_post, P_post
+
+
+def zupt_needed(x: FloatArray, P: FloatArray, sigma_m_s: float) -> bool:
+    """Whether a due zero-velocity update would say anything new.
+
+    Right after one, var(v) <= sigma^2 and v ~ 0; it takes several predicts for var(v) to
+    grow past 2 sigma^2 (q_v dt is ~0.15 sigma^2 per range at 113 Hz). Skipping the update
+    until then gives the same pinning at a fraction of the cost.
+    """
+    return float(P[IV, IV]) > 2.0 * sigma_m_s * sigma_m_s or abs(float(x[IV])) > sigma_m_s
+
+
+def range_model(x: FloatArray, anchor: tuple[float, float, float]) -> tuple[float, FloatArray]:
+    """h(x) and its Jacobian row H for an anchor ``(ax, ay, dz)``."""
+    dx = float(x[IX]) - anchor[0]
+    dy = float(x[IY]) - anchor[1]
+    h = math.sqrt(dx * dx + dy * dy + anchor[2] * anchor[2])
+    if h > 0.0:
+        return h, np.array([dx / h, dy / h, 0.0, 0.0])
+    return h, np.zeros(DIM_X)
+
+
+def ekf_update_range(
+    x: FloatArray, P: FloatArray, anchor: tuple[float, float, float], range_m: float, R: float
+) -> tuple[FloatArray, FloatArray, float, float, float]:
+    """One range update, no gate; returns (x, P, predicted_m, innovation_m, S)."""
+    h, H = range_model(x, anchor)
+    y = range_m - h  # (3)
+    S = float(H @ P @ H) + R
+    x_post, P_post = joseph_scalar_update(x, P, H, y, R)
+    return x_post, P_post, h, y, S
+
+
+def state_estimate(
+    t_s: float,
+    x: FloatArray,
+    P: FloatArray,
+    yaw_imu_rad: float | None,
+    params: EkfParams,
+    heading_known: bool = True,
+) -> Estimate:
+    """An ``Estimate`` from the EKF state: (vx, vy) and their covariance via the Jacobian."""
+    v, delta = float(x[IV]), float(x[ID])
+    cov = np.zeros((4, 4))
+    cov[:2, :2] = P[:2, :2]
+    if heading_known and yaw_imu_rad is not None:
+        psi = yaw_imu_rad + delta
+        c, s = math.cos(psi), math.sin(psi)
+        J = np.array(
+            [
+                [1.0, 0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0, 0.0],
+                [0.0, 0.0, c, -v * s],
+                [0.0, 0.0, s, v * c],
+            ]
+        )
+        cov = J @ P @ J.T
+        # IMU yaw noise on psi: sideways velocity variance v^2 sigma^2.
+        side = v * v * params.imu_yaw_sigma_rad**2
+        cov[2:, 2:] += side * np.array([[s * s, -s * c], [-s * c, c * c]])
+        heading: float | None = wrap_angle(psi)
+        heading_std: float | None = math.sqrt(float(P[ID, ID]) + params.imu_yaw_sigma_rad**2)
+        vx, vy = v * c, v * s
+    else:
+        # No heading: the speed's direction is unknown; report zero with the speed's spread.
+        var = 0.5 * (v * v + float(P[IV, IV]))
+        cov[2, 2] = cov[3, 3] = var
+        heading = heading_std = None
+        vx = vy = 0.0
+    cov = 0.5 * (cov + cov.T)
+    cov.flags.writeable = False
+    return Estimate(
+        t_s=t_s,
+        x_m=float(x[IX]),
+        y_m=float(x[IY]),
+        vx_m_s=vx,
+        vy_m_s=vy,
+        cov=cov,
+        heading_rad=heading,
+        heading_std_rad=heading_std,
+        yaw_offset_rad=wrap_angle(delta) if heading_known else None,
+    )
+
+
+def _rejected(
+    reason: Reason,
+    anchor_id: int,
+    t_s: float,
+    range_m: float,
+    sigma_m: float,
+    predicted_m: float = math.nan,
+    S: float = math.nan,
+    late_s: float = 0.0,
+) -> RangeInnovation:
+    """The verdict on a range that was not used."""
+    y = range_m - predicted_m
+    return RangeInnovation(
+        anchor_id,
+        t_s,
+        range_m,
+        predicted_m,
+        y,
+        math.sqrt(S),
+        y * y / S,
+        False,
+        reason,
+        sigma_m,
+        late_s,
+    )
+
+
+# -- the filter -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class _Drive:
+    """What the motion model remembers about the wheels (replaced, never mutated)."""
+
+    command: WheelCommand = STOP
+    mode: MotionMode = MotionMode.STOPPED
+    since_s: float = 0.0  # when the current mode / speed target began
+    target: SpeedTarget = SpeedTarget(0.0, 0.0)
+    gain_m_s_per_pct: float | None = None  # learnt PWM -> speed
+    pct_at_target: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class _Bootstrap:
+    """Track of one DRIVING segment while delta is unknown."""
+
+    x_m: float
+    y_m: float
+    sum_cos: float = 0.0
+    sum_sin: float = 0.0
+    n: int = 0
+
+
+class _FilterpyEkf(ExtendedKalmanFilter):  # type: ignore[misc]  # filterpy is untyped
+    """filterpy's EKF with the state prediction supplied by the caller.
+
+    filterpy's ``predict`` computes ``x = F x + B u``; its docstring says to override
+    ``predict_x`` when the motion is nonlinear. Here ``u`` *is* f(x), computed by
+    ``motion_step`` together with F (the Jacobian) and Q, so P = F P F' + Q is filterpy's.
+    """
+
+    def predict_x(self, u: FloatArray) -> None:
+        self.x = u.reshape(DIM_X, 1)
+
+
+AnchorSpec = Site | Mapping[int, tuple[float, float, float]]
+
+
+class RangeEkf:
+    """The tightly coupled range EKF (see the module docstring for the models).
+
+    Feed it ``add_imu_yaw`` (every sample, cheap), ``set_wheels`` (on every change), and
+    ``update_range`` (every range, in the order they arrive). ``initialize`` first.
+    """
+
+    # IMU samples kept ahead of the filter time (2.5 s at 100 Hz). If ranges stop for longer,
+    # the oldest samples are dropped: the mean direction then covers the newest 2.5 s. With
+    # no IMU sample at all the yaw is taken as 0, so delta alone is the heading.
+    IMU_BUFFER = 256
+
+    def __init__(
+        self,
+        anchors: AnchorSpec,
+        params: EkfParams | None = None,
+        rover_antenna_height_m: float | None = None,
+    ) -> None:
+        """``anchors``: a Site (heights from it) or ``{id: (x_m, y_m, z_m)}`` with
+        ``rover_antenna_height_m`` (default 0)."""
+        self.params = params if params is not None else EkfParams()
+        self.anchors: dict[int, tuple[float, float, float]] = {}
+        if isinstance(anchors, Mapping):
+            h = 0.0 if rover_antenna_height_m is None else rover_antenna_height_m
+            for anchor_id, (ax, ay, az) in anchors.items():
+                self.anchors[int(anchor_id)] = (float(ax), float(ay), float(az) - h)
+        else:
+            h = (
+                anchors.rover_antenna_height_m
+                if rover_antenna_height_m is None
+                else rover_antenna_height_m
+            )
+            for a in anchors.anchors:
+                self.anchors[a.id] = (a.x_m, a.y_m, a.z_m - h)
+        if not self.anchors:
+            raise ConfigError(Issue("a range EKF needs at least one anchor", field="anchors"))
+        self._gate_nis = self.params.gate_nis
+        self._ekf = _FilterpyEkf(dim_x=DIM_X, dim_z=1)
+        self._t_s: float | None = None
+        self._heading_known = False
+        self._drive = _Drive()
+        self._boot: _Bootstrap | None = None
+        self._imu: deque[tuple[float, float]] = deque(maxlen=self.IMU_BUFFER)
+        self._yaw_ref: float | None = None  # last IMU yaw at or before the filter time
+        self._yaw_ref_t: float = -math.inf
+        self._wheels: list[tuple[float, WheelCommand]] = []  # changes after the filter time
+        self._last_wheels: WheelCommand = STOP
+        self._rejections: dict[int, int] = {a: 0 for a in self.anchors}
+
+    # -- state --------------------------------------------------------------------------------
+
+    @property
+    def initialized(self) -> bool:
+        return self._t_s is not None
+
+    @property
+    def t_s(self) -> float | None:
+        return self._t_s
+
+    @property
+    def x(self) -> FloatArray:
+        """A copy of the state [x_m, y_m, v_m_s, delta_rad]."""
+        return np.asarray(self._ekf.x, dtype=np.float64).reshape(DIM_X).copy()
+
+    @property
+    def P(self) -> FloatArray:
+        return np.asarray(self._ekf.P, dtype=np.float64).copy()
+
+    @property
+    def heading_known(self) -> bool:
+        return self._heading_known
+
+    @property
+    def mode(self) -> MotionMode:
+        return self._drive.mode
+
+    # -- inputs (buffered, O(1)) ----------------------------------------------------------------
+
+    def add_imu_yaw(self, t_s: float, yaw_rad: float) -> None:
+        """Buffer one IMU yaw sample taken at ``t_s``; out-of-order or non-finite are ignored."""
+        if not (math.isfinite(t_s) and math.isfinite(yaw_rad)):
+            return
+        last_t = self._imu[-1][0] if self._imu else self._yaw_ref_t
+        if t_s <= last_t:
+            return
+        if self._t_s is None or t_s <= self._t_s:
+            self._yaw_ref, self._yaw_ref_t = yaw_rad, t_s
+        else:
+            self._imu.append((t_s, yaw_rad))
+
+    def set_wheels(self, t_s: float, wheels: WheelCommand) -> None:
+        """Record the wheel command applied from ``t_s`` on (only changes matter)."""
+        if wheels == self._last_wheels:
+            return
+        self._last_wheels = wheels
+        if self._t_s is None or t_s <= self._t_s:
+            t_apply = self._t_s if self._t_s is not None else t_s
+            self._drive = self._switch(self._drive, wheels, t_apply, self.x)
+        else:
+            self._wheels.append((t_s, wheels))
+
+    # -- initialisation -----------------------------------------------------------------------
+
+    def initialize(
+        self,
+        t_s: float,
+        x_m: float,
+        y_m: float,
+        heading_rad: float | None = None,
+        yaw_imu_rad: float | None = None,
+        position_cov_m2: FloatArray | None = None,
+    ) -> None:
+        """Start at (x_m, y_m) at rest; delta from ``heading_rad - yaw_imu_rad`` if both known,
+        else unknown (bootstrap). ``yaw_imu_rad`` is the IMU yaw at ``t_s``; by default the
+        last buffered sample at or before ``t_s`` (else the first after it)."""
+        p = self.params
+        # Samples at or before t_s become the reference; later ones stay buffered.
+        while self._imu and self._imu[0][0] <= t_s:
+            self._yaw_ref_t, self._yaw_ref = self._imu.popleft()
+        if yaw_imu_rad is not None:
+            self._yaw_ref, self._yaw_ref_t = yaw_imu_rad, max(t_s, self._yaw_ref_t)
+        elif self._yaw_ref is not None:
+            yaw_imu_rad = self._yaw_ref
+        elif self._imu:
+            yaw_imu_rad = self._imu[0][1]
+        P = np.zeros((DIM_X, DIM_X))
+        if position_cov_m2 is not None:
+            cov = np.asarray(position_cov_m2, dtype=np.float64)
+            if cov.shape != (2, 2):
+                raise ConfigError(Issue(f"position_cov_m2 must be (2, 2); got {cov.shape}"))
+            P[:2, :2] = 0.5 * (cov + cov.T)
+        else:
+            P[IX, IX] = P[IY, IY] = p.initial_position_std_m**2
+        P[IV, IV] = (
+            p.zupt_sigma_m_s**2
+            if self._drive.mode is not MotionMode.DRIVING
+            else p.nominal_speed_std_m_s**2
+        )
+        if heading_rad is not None and yaw_imu_rad is not None:
+            delta = wrap_angle(heading_rad - yaw_imu_rad)
+            P[ID, ID] = p.heading_prior_std_rad**2
+            self._heading_known = True
+        else:
+            delta = 0.0
+            P[ID, ID] = math.pi**2 / 3.0  # uniform on the circle
+            self._heading_known = False
+        self._ekf.x = np.array([[x_m], [y_m], [0.0], [delta]])
+        self._ekf.P = P
+        self._t_s = t_s
+        self._boot = None
+        self._drive = replace(self._drive, since_s=t_s)
+        self._rejections = {a: 0 for a in self.anchors}
+
+    def initialize_from_fix(
+        self,
+        t_s: float,
+        fix: LocateResult,
+        heading_rad: float | None = None,
+        yaw_imu_rad: float | None = None,
+    ) -> None:
+        """``initialize`` at a multilateration fix, with its covariance as the position prior."""
+        self.initialize(
+            t_s,
+            float(fix.position[0]),
+            float(fix.position[1]),
+            heading_rad,
+            yaw_imu_rad,
+            position_cov_m2=np.asarray(fix.covariance, dtype=np.float64)[:2, :2],
+        )
+
+    # -- prediction -----------------------------------------------------------------------------
+
+    def predict(
+        self, t_s: float, imu_yaw_rad: float | None = None, wheels: WheelCommand | None = None
+    ) -> None:
+        """Predict to ``t_s``. ``imu_yaw_rad`` is buffered as a sample at ``t_s``; ``wheels`` is
+        taken as the command since the filter time. Times before the filter are ignored."""
+        if self._t_s is None:
+            raise ConfigError(Issue("RangeEkf.predict before initialize"))
+        if wheels is not None:
+            self.set_wheels(self._t_s, wheels)
+        if imu_yaw_rad is not None:
+            self.add_imu_yaw(t_s, imu_yaw_rad)
+        if t_s > self._t_s:
+            self._propagate(t_s)
+
+    def _latest_yaw(self) -> float | None:
+        return self._imu[-1][1] if self._imu else self._yaw_ref
+
+    def _switch(self, drive: _Drive, wheels: WheelCommand, t_s: float, x: FloatArray) -> _Drive:
+        """The drive state after the command changes to ``wheels`` at ``t_s``."""
+        p = self.params
+        mode = motion_mode(wheels)
+        pct = mean_pct(wheels)
+        gain = drive.gain_m_s_per_pct
+        # Leaving (or re-targeting) a settled driving segment: learn m/s per % of PWM.
+        if (
+            drive.mode is MotionMode.DRIVING
+            and drive.pct_at_target != 0.0
+            and (t_s - drive.since_s >= GAIN_LEARN_MIN_S)
+        ):
+            learnt = float(x[IV]) / drive.pct_at_target
+            if learnt > 0.0:
+                gain = learnt
+        if mode is not MotionMode.DRIVING:
+            if mode is drive.mode:
+                return replace(drive, command=wheels, gain_m_s_per_pct=gain)
+            return _Drive(wheels, mode, t_s, SpeedTarget(0.0, 0.0), gain, 0.0)
+        if drive.mode is MotionMode.DRIVING and abs(pct - drive.pct_at_target) <= (
+            p.speed_change_fraction * abs(drive.pct_at_target)
+        ):
+            return replace(drive, command=wheels)  # a steering tweak, not a new speed
+        if gain is None:
+            vt = math.copysign(p.nominal_speed_m_s, pct)
+            var = p.nominal_speed_std_m_s**2
+        else:
+            vt = gain * pct
+            var = p.learned_speed_std_m_s**2
+        return _Drive(wheels, mode, t_s, SpeedTarget(vt, var), gain, pct)
+
+    def _segments(
+        self, t_from: float, t_to: float, drive: _Drive, x: FloatArray
+    ) -> tuple[list[tuple[float, float, _Drive]], _Drive]:
+        """Split (t_from, t_to] at buffered command changes: [(start, end, drive)], final drive."""
+        if not self._wheels or self._wheels[0][0] > t_to:
+            return [(t_from, t_to, drive)], drive  # the common case: no change in between
+        out: list[tuple[float, float, _Drive]] = []
+        t0 = t_from
+        for t_change, cmd in self._wheels:
+            if t_change > t_to:
+                break
+            if t_change > t0:
+                out.append((t0, t_change, drive))
+                t0 = t_change
+            drive = self._switch(drive, cmd, t_change, x)
+        if t_to > t0:
+            out.append((t0, t_to, drive))
+        return out, drive
+
+    def _direction(
+        self,
+        t_from: float,
+        t_to: float,
+        ref: float | None,
+        extra: tuple[float, float] | None = None,
+    ) -> tuple[tuple[float, float, int], float | None]:
+        """Mean of the IMU yaw unit vectors over (t_from, t_to], counting the reference sample
+        ``ref`` (the last one at or before t_from); returns ((c, s, n), the last sample)."""
+        c = s = 0.0
+        n = 0
+        if ref is not None:
+            c, s, n = math.cos(ref), math.sin(ref), 1
+        for t_smp, yaw in self._imu:
+            if t_smp > t_to:
+                break
+            if t_smp > t_from:
+                c += math.cos(yaw)
+                s += math.sin(yaw)
+                n += 1
+                ref = yaw
+        if extra is not None and t_from < extra[0] <= t_to and extra[0] > self._imu_last_t():
+            c += math.cos(extra[1])
+            s += math.sin(extra[1])
+            n += 1
+            ref = extra[1]
+        if n == 0:
+            return (1.0, 0.0, 0), None
+        return (c / n, s / n, n), ref
+
+    def _imu_last_t(self) -> float:
+        return self._imu[-1][0] if self._imu else self._yaw_ref_t
+
+    def _active_target(self, drive: _Drive, t_s: float) -> SpeedTarget:
+        if drive.mode is MotionMode.DRIVING and t_s - drive.since_s > self.params.transition_s:
+            return RANDOM_WALK
+        return drive.target
+
+    def _zupt_due(self, drive: _Drive, t_s: float) -> bool:
+        return (
+            drive.mode is not MotionMode.DRIVING
+            and t_s - drive.since_s >= self.params.zupt_settle_s
+        )
+
+    def _propagate(self, t_s: float) -> None:
+        """Predict the filter to ``t_s`` through buffered wheel changes and IMU samples."""
+        assert self._t_s is not None
+        p = self.params
+        ekf = self._ekf
+        x = ekf.x.reshape(DIM_X)  # a view: read only here
+        segments, final = self._segments(self._t_s, t_s, self._drive, x)
+        for t0, t1, drive in segments:
+            dir_imu, _ = self._direction(t0, t1, self._yaw_ref)
+            target = self._active_target(drive, t0)
+            x_new, F, Q = motion_step(x, t1 - t0, dir_imu, target, p, self._heading_known)
+            ekf.F = F
+            ekf.Q = Q
+            ekf.predict(u=x_new)  # P = F P F' + Q (filterpy)
+            x = ekf.x.reshape(DIM_X)
+            if self._zupt_due(drive, t1) and zupt_needed(x, ekf.P, p.zupt_sigma_m_s):
+                xz, ekf.P = zupt_update(x, ekf.P, p.zupt_sigma_m_s)
+                ekf.x = xz.reshape(DIM_X, 1)
+                x = xz
+            while self._imu and self._imu[0][0] <= t1:
+                self._yaw_ref_t, self._yaw_ref = self._imu.popleft()
+            if not self._heading_known:
+                self._bootstrap_step(drive, x.copy(), dir_imu)
+                x = ekf.x.reshape(DIM_X)
+        while self._wheels and self._wheels[0][0] <= t_s:
+            self._wheels.pop(0)
+        self._drive = final
+        self._t_s = t_s
+
+    def _bootstrap_step(
+        self, drive: _Drive, x: FloatArray, dir_imu: tuple[float, float, int]
+    ) -> None:
+        """While delta is unknown: set it from one straight DRIVING segment's track."""
+        p = self.params
+        c, s, n = dir_imu
+        if drive.mode is not MotionMode.DRIVING:
+            self._boot = None
+            return
+        if self._boot is None:
+            self._boot = _Bootstrap(float(x[IX]), float(x[IY]))
+            return
+        b = self._boot
+        b = _Bootstrap(b.x_m, b.y_m, b.sum_cos + c * n, b.sum_sin + s * n, b.n + n)
+        self._boot = b
+        dx, dy = float(x[IX]) - b.x_m, float(x[IY]) - b.y_m
+        dist = math.hypot(dx, dy)
+        if dist < p.bootstrap_distance_m or b.n == 0:
+            return
+        delta = bootstrap_yaw_offset(dx, dy, b.sum_cos, b.sum_sin)
+        P = self.P
+        sigma = max(p.min_bootstrap_std_rad, math.sqrt(2.0 * (P[IX, IX] + P[IY, IY])) / dist)
+        P[ID, :] = 0.0
+        P[:, ID] = 0.0
+        P[ID, ID] = sigma * sigma
+        xs = self.x
+        xs[ID] = delta
+        self._ekf.x = xs.reshape(DIM_X, 1)
+        self._ekf.P = P
+        self._heading_known = True
+        self._boot = None
+
+    # -- range update -------------------------------------------------------------------------
+
+    def update_range(
+        self, t_s: float, anchor_id: int, range_m: float, sigma_m: float | None = None
+    ) -> RangeInnovation:
+        """Predict to the range's time ``t_s``, gate it, and update; returns the verdict."""
+        sigma = self.params.range_sigma_m if sigma_m is None else sigma_m
+        if self._t_s is None:
+            return _rejected(Reason.NOT_INITIALIZED, anchor_id, t_s, range_m, sigma)
+        anchor = self.anchors.get(anchor_id)
+        if anchor is None:
+            return _rejected(Reason.UNKNOWN_ANCHOR, anchor_id, t_s, range_m, sigma)
+        if not (
+            math.isfinite(range_m)
+            and range_m > 0.0
+            and math.isfinite(sigma)
+            and sigma > 0.0
+            and math.isfinite(t_s)
+        ):
+            return _rejected(Reason.INVALID, anchor_id, t_s, range_m, sigma)
+        p = self.params
+        late = 0.0
+        R = sigma * sigma
+        if t_s > self._t_s:
+            self._propagate(t_s)
+        elif t_s < self._t_s:
+            late = self._t_s - t_s
+            v = float(self._ekf.x[IV, 0])
+            R += (v * late) ** 2 + float(self._ekf.P[IV, IV]) * late * late
+        x = self._ekf.x.reshape(DIM_X)
+        P = self._ekf.P
+        h, H = range_model(x, anchor)
+        if h <= 0.0:
+            return _rejected(Reason.INVALID, anchor_id, t_s, range_m, sigma)
+        hx, hy = float(H[IX]), float(H[IY])  # H = [hx, hy, 0, 0]
+        (pxx, pxy), (_, pyy) = P[:2, :2].tolist()
+        HPHt = hx * hx * pxx + 2.0 * hx * hy * pxy + hy * hy * pyy
+        S = HPHt + R
+        y = range_m - h
+        nis = y * y / S
+        if late > p.late_window_s:
+            return _rejected(Reason.STALE, anchor_id, t_s, range_m, sigma, h, S, late)
+        pos_std = math.sqrt(max(float(P[IX, IX]), float(P[IY, IY])))
+        if pos_std > p.gate_open_position_std_m:
+            reason = Reason.GATE_OPEN
+        elif nis <= self._gate_nis:
+            reason = Reason.LATE if late > 0.0 else Reason.OK
+        else:
+            self._rejections[anchor_id] += 1
+            streaks = sum(n >= p.gate_reset_streak for n in self._rejections.values())
+            if 2 * streaks > len(self.anchors):
+                # Everything disagrees: the filter is lost. Inflate P until this is 1 sigma.
+                hxy2 = float(H[IX] ** 2 + H[IY] ** 2)
+                grow = max(0.0, y * y - S) / max(hxy2, 1e-12)
+                P_new = P.copy()
+                P_new[IX, IX] += grow
+                P_new[IY, IY] += grow
+                P_new[IV, IV] += p.nominal_speed_std_m_s**2
+                self._ekf.P = P_new
+                HPHt = float(H @ P_new @ H)
+                S = HPHt + R
+                reason = Reason.GATE_RESET
+            elif self._rejections[anchor_id] >= p.gate_reopen_count:
+                R = y * y / self._gate_nis - HPHt  # >= R: the range sits on the gate's edge
+                S = HPHt + R
+                reason = Reason.GATE_REOPENED
+            else:
+                return _rejected(Reason.GATE, anchor_id, t_s, range_m, sigma, h, S, late)
+        self._ekf.update(
+            np.array([[range_m]]),
+            lambda _x: H.reshape(1, DIM_X),
+            lambda _x: np.array([[h]]),
+            R=np.array([[R]]),
+        )
+        if reason is Reason.GATE_RESET:
+            self._rejections = dict.fromkeys(self._rejections, 0)
+        self._rejections[anchor_id] = 0
+        return RangeInnovation(
+            anchor_id, t_s, range_m, h, y, math.sqrt(S), y * y / S, True, reason, math.sqrt(R), late
+        )
+
+    # -- output -----------------------------------------------------------------------------------
+
+    def estimate(self, now_s: float, imu_yaw_rad: float | None = None) -> Estimate:
+        """The state extrapolated to ``now_s`` through the buffered inputs (and ``imu_yaw_rad``,
+        a sample at ``now_s``); the filter is not changed. Before the filter time, the mean
+        is moved back along the velocity and P is left as is."""
+        if self._t_s is None:
+            raise ConfigError(Issue("RangeEkf.estimate before initialize"))
+        p = self.params
+        x, P = self.x, self.P
+        extra = (now_s, imu_yaw_rad) if imu_yaw_rad is not None else None
+        yaw_now = imu_yaw_rad if imu_yaw_rad is not None else self._latest_yaw()
+        if now_s > self._t_s:
+            ref = self._yaw_ref
+            segments, _ = self._segments(self._t_s, now_s, self._drive, x)
+            for t0, t1, drive in segments:
+                dir_imu, last = self._direction(t0, t1, ref, extra)
+                ref = last if last is not None else ref
+                target = self._active_target(drive, t0)
+                x, P = ekf_predict(x, P, t1 - t0, dir_imu, target, p, self._heading_known)
+                if self._zupt_due(drive, t1) and zupt_needed(x, P, p.zupt_sigma_m_s):
+                    x, P = zupt_update(x, P, p.zupt_sigma_m_s)
+        elif now_s < self._t_s and self._heading_known and yaw_now is not None:
+            back = (self._t_s - now_s) * float(x[IV])
+            psi = yaw_now + float(x[ID])
+            x[IX] -= back * math.cos(psi)
+            x[IY] -= back * math.sin(psi)
+        return state_estimate(now_s, x, P, yaw_now, p, self._heading_known)
+
+
+def bootstrap_yaw_offset(dx_m: float, dy_m: float, sum_cos: float, sum_sin: float) -> float:
+    """delta = direction of the track (dx, dy) minus the circular mean of the IMU yaw."""
+    return wrap_angle(math.atan2(dy_m, dx_m) - math.atan2(sum_sin, sum_cos))

@@ -1,0 +1,384 @@
+"""Host-link telemetry messages: the estimate (``Telemetry``), per-anchor ranges
+(``RangeBatch``) and log lines (``LogEvent``), rover -> host.
+
+Fixed-point and half-float encodings are chosen so each fits one 94-byte frame with its
+tag while keeping mm-level positions and sub-mm standard deviations (§4.3). Import the
+public names from ``hostlink``, which re-exports them.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar, Final
+
+from rover_tui.errors import LinkProtocolError
+from rover_tui.link.hostlink_messages import LogLevel, MsgType, RangeVerdict, TelemetryFlags
+from rover_tui.link.hostlink_wire import (
+    I16_NONE,
+    MAX_CODE_BYTES,
+    MAX_EVENT_TEXT_BYTES,
+    MAX_RANGES_PER_FRAME,
+    RHO_SCALE,
+    U16_NONE,
+    PayloadInvalid,
+    Reader,
+    Writer,
+    check_int,
+    pack_cdeg,
+    saturate,
+    unpack_cdeg,
+)
+from rover_tui.nav.types import RunState
+
+
+@dataclass(frozen=True, slots=True)
+class StateCovariance:
+    """The 4x4 covariance of (x, y, vx, vy) as standard deviations and correlations (§4.3).
+
+    Standard deviations travel as IEEE half floats in mm and mm/s (relative precision
+    2^-11: 0.5 um at 1 mm, 1 mm at 2 m; larger than 65504 saturates to +inf). Correlations
+    travel as i16 / 32767 (precision 3e-5). ``to_matrix_m`` rebuilds the symmetric matrix.
+    """
+
+    std_x_mm: float
+    std_y_mm: float
+    std_vx_mm_s: float
+    std_vy_mm_s: float
+    rho_x_y: float = 0.0
+    rho_x_vx: float = 0.0
+    rho_x_vy: float = 0.0
+    rho_y_vx: float = 0.0
+    rho_y_vy: float = 0.0
+    rho_vx_vy: float = 0.0
+
+    @classmethod
+    def from_matrix_m(cls, cov: Sequence[Sequence[float]]) -> StateCovariance:
+        """From a 4x4 covariance in m and m/s (e.g. ``Estimate.cov``); correlations of a
+        zero-variance axis are 0. Values are rounded to wire precision."""
+        if len(cov) != 4 or any(len(row) != 4 for row in cov):
+            raise LinkProtocolError("StateCovariance: cov must be 4x4 (x, y, vx, vy)")
+        var = [float(cov[i][i]) for i in range(4)]
+        if any(not math.isfinite(v) or v < 0 for v in var):
+            raise LinkProtocolError(f"StateCovariance: diagonal {var} must be finite and >= 0")
+        std = [math.sqrt(v) for v in var]
+
+        def rho(i: int, j: int) -> float:
+            if std[i] == 0.0 or std[j] == 0.0:
+                return 0.0
+            r = float(cov[i][j]) / (std[i] * std[j])
+            if not math.isfinite(r):
+                raise LinkProtocolError(f"StateCovariance: cov[{i}][{j}] is not finite")
+            return round(max(-1.0, min(1.0, r)) * RHO_SCALE) / RHO_SCALE
+
+        def half(v_mm: float) -> float:
+            try:
+                out: float = struct.unpack(">e", struct.pack(">e", v_mm))[0]
+            except OverflowError:
+                out = math.inf
+            return out
+
+        return cls(
+            std_x_mm=half(std[0] * 1000.0),
+            std_y_mm=half(std[1] * 1000.0),
+            std_vx_mm_s=half(std[2] * 1000.0),
+            std_vy_mm_s=half(std[3] * 1000.0),
+            rho_x_y=rho(0, 1),
+            rho_x_vx=rho(0, 2),
+            rho_x_vy=rho(0, 3),
+            rho_y_vx=rho(1, 2),
+            rho_y_vy=rho(1, 3),
+            rho_vx_vy=rho(2, 3),
+        )
+
+    def to_matrix_m(self) -> tuple[tuple[float, float, float, float], ...]:
+        """The symmetric 4x4 covariance in m and m/s."""
+        s = (self.std_x_mm / 1000.0, self.std_y_mm / 1000.0,
+             self.std_vx_mm_s / 1000.0, self.std_vy_mm_s / 1000.0)
+        r = {
+            (0, 1): self.rho_x_y, (0, 2): self.rho_x_vx, (0, 3): self.rho_x_vy,
+            (1, 2): self.rho_y_vx, (1, 3): self.rho_y_vy, (2, 3): self.rho_vx_vy,
+        }
+
+        def c(i: int, j: int) -> float:
+            a, b = min(i, j), max(i, j)  # same operand order both sides: exactly symmetric
+            return s[a] * s[a] if a == b else r[(a, b)] * s[a] * s[b]
+
+        return tuple((c(i, 0), c(i, 1), c(i, 2), c(i, 3)) for i in range(4))
+
+    def _pack(self, w: Writer) -> None:
+        w.f16_std("std_x_mm", self.std_x_mm)
+        w.f16_std("std_y_mm", self.std_y_mm)
+        w.f16_std("std_vx_mm_s", self.std_vx_mm_s)
+        w.f16_std("std_vy_mm_s", self.std_vy_mm_s)
+        for name in ("rho_x_y", "rho_x_vx", "rho_x_vy", "rho_y_vx", "rho_y_vy", "rho_vx_vy"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise LinkProtocolError(f"StateCovariance.{name}: {v!r} is not finite")
+            w.i16(name, round(max(-1.0, min(1.0, float(v))) * RHO_SCALE))
+
+    @classmethod
+    def _unpack(cls, r: Reader) -> StateCovariance:
+        stds = [r.f16_std(n) for n in ("std_x_mm", "std_y_mm", "std_vx_mm_s", "std_vy_mm_s")]
+        rhos = [r.i16("rho") for _ in range(6)]
+        if any(abs(k) > RHO_SCALE for k in rhos):
+            raise PayloadInvalid("bad_payload", "Telemetry.cov: correlation outside [-1, 1]")
+        rs = [k / RHO_SCALE for k in rhos]
+        return cls(*stds, *rs)
+
+
+@dataclass(frozen=True, slots=True)
+class Fix:
+    """The latest raw multilateration fix; ``age_ms`` saturates at 65534."""
+
+    x_mm: int  # i32
+    y_mm: int  # i32
+    age_ms: int  # u16
+
+
+@dataclass(frozen=True, slots=True)
+class Telemetry:
+    """Rover -> host at several Hz; always one frame (66-byte payload, §4.3).
+
+    Angles are degrees at 0.01 deg resolution (encoding rounds), in (-180, 180] except
+    ``heading_std_deg`` (0..655.34, saturating). Velocities are mm/s, PWM signed percent.
+    """
+
+    TYPE: ClassVar[MsgType] = MsgType.TELEMETRY
+    rover_time_ms: int  # u32, rover time of the estimate
+    plan_id: int  # u32, the active plan (echoed so a mixed plan can never run unnoticed)
+    state: RunState
+    flags: TelemetryFlags
+    step_index: int  # u16, 0-based current step
+    step_count: int  # u16
+    x_mm: int  # i32, site frame
+    y_mm: int  # i32
+    vx_mm_s: int  # i16
+    vy_mm_s: int  # i16
+    cov: StateCovariance
+    fix: Fix | None
+    imu_yaw_deg: float
+    heading_deg: float | None  # site-frame heading, None while unknown
+    heading_std_deg: float | None
+    yaw_offset_deg: float | None  # site heading = IMU yaw + offset
+    left_pwm_pct: int  # i8, -100..100
+    right_pwm_pct: int
+
+    def _pack(self, w: Writer) -> None:
+        w.u32("rover_time_ms", self.rover_time_ms)
+        w.u32("plan_id", self.plan_id)
+        w.enum("state", self.state, RunState)
+        if not isinstance(self.flags, TelemetryFlags):
+            raise LinkProtocolError(f"Telemetry.flags: expected TelemetryFlags, got {self.flags!r}")
+        w.u8("flags", int(self.flags))
+        w.u16("step_index", self.step_index)
+        w.u16("step_count", self.step_count)
+        w.i32("x_mm", self.x_mm)
+        w.i32("y_mm", self.y_mm)
+        w.i16("vx_mm_s", self.vx_mm_s)
+        w.i16("vy_mm_s", self.vy_mm_s)
+        self.cov._pack(w)
+        if self.fix is None:
+            w.i32("fix.x_mm", 0)
+            w.i32("fix.y_mm", 0)
+            w.u16("fix.age_ms", U16_NONE)
+        else:
+            w.i32("fix.x_mm", self.fix.x_mm)
+            w.i32("fix.y_mm", self.fix.y_mm)
+            age = check_int("Telemetry", "fix.age_ms", self.fix.age_ms)
+            if age < 0:
+                raise LinkProtocolError(f"Telemetry.fix.age_ms: {age} < 0")
+            w.u16("fix.age_ms", min(age, U16_NONE - 1))
+        pack_cdeg(w, "imu_yaw_deg", self.imu_yaw_deg, -180.0, 180.0)
+        pack_cdeg(w, "heading_deg", self.heading_deg, -180.0, 180.0)
+        if self.heading_std_deg is None:
+            w.u16("heading_std_deg", U16_NONE)
+        else:
+            hs = self.heading_std_deg
+            if not isinstance(hs, (int, float)) or math.isnan(hs) or hs < 0:
+                raise LinkProtocolError(f"Telemetry.heading_std_deg: {hs!r} < 0 or NaN")
+            w.u16("heading_std_deg", min(U16_NONE - 1, round(min(hs, 1e6) * 100)))
+        pack_cdeg(w, "yaw_offset_deg", self.yaw_offset_deg, -180.0, 180.0)
+        w.int_("b", "left_pwm_pct", self.left_pwm_pct, -100, 100)
+        w.int_("b", "right_pwm_pct", self.right_pwm_pct, -100, 100)
+
+    @classmethod
+    def _unpack(cls, r: Reader) -> Telemetry:
+        rover_time_ms = r.u32("rover_time_ms")
+        plan_id = r.u32("plan_id")
+        state = r.enum("state", RunState)
+        flags = TelemetryFlags(r.u8("flags"))
+        step_index = r.u16("step_index")
+        step_count = r.u16("step_count")
+        x_mm, y_mm = r.i32("x_mm"), r.i32("y_mm")
+        vx, vy = r.i16("vx_mm_s"), r.i16("vy_mm_s")
+        cov = StateCovariance._unpack(r)
+        fx, fy, fage = r.i32("fix.x_mm"), r.i32("fix.y_mm"), r.u16("fix.age_ms")
+        fix = None if fage == U16_NONE else Fix(fx, fy, fage)
+        yaw = r.i16("imu_yaw_deg")
+        if yaw == I16_NONE:
+            raise PayloadInvalid("bad_payload", "Telemetry.imu_yaw_deg: missing")
+        heading = unpack_cdeg(r.i16("heading_deg"))
+        hstd = r.u16("heading_std_deg")
+        offset = unpack_cdeg(r.i16("yaw_offset_deg"))
+        left, right = r.i8("left_pwm_pct"), r.i8("right_pwm_pct")
+        for name, ang in (("imu_yaw_deg", yaw / 100), ("heading_deg", heading),
+                          ("yaw_offset_deg", offset)):
+            if ang is not None and not -180.0 <= ang <= 180.0:
+                raise PayloadInvalid("bad_payload", f"Telemetry.{name}: {ang} out of range")
+        if not (-100 <= left <= 100 and -100 <= right <= 100):
+            raise PayloadInvalid("bad_payload", "Telemetry: PWM outside [-100, 100] %")
+        return cls(
+            rover_time_ms=rover_time_ms,
+            plan_id=plan_id,
+            state=state,
+            flags=flags,
+            step_index=step_index,
+            step_count=step_count,
+            x_mm=x_mm,
+            y_mm=y_mm,
+            vx_mm_s=vx,
+            vy_mm_s=vy,
+            cov=cov,
+            fix=fix,
+            imu_yaw_deg=yaw / 100,
+            heading_deg=heading,
+            heading_std_deg=None if hstd == U16_NONE else hstd / 100,
+            yaw_offset_deg=offset,
+            left_pwm_pct=left,
+            right_pwm_pct=right,
+        )
+
+
+_RANGE_MM_MAX: Final = 0xFFFF
+_PREDICTED_MAX: Final = 0xFFFE  # 0xFFFF means "no prediction"
+_INNOVATION_MAX: Final = 0x7FFF  # -0x8000 means "no innovation"
+
+
+@dataclass(frozen=True, slots=True)
+class AnchorRange:
+    """One anchor's range and the filter's view of it (33 bytes, §4.3.2).
+
+    Measurement fields (ranges, errors, age, innovation) saturate at the wire limit:
+    ranges at 65535 mm, predicted at 65534 mm, innovation at +-32767 mm, age at 65535 ms.
+    ``noise`` and ``vpeak`` are the P410's raw units (protocols.md §1.4)."""
+
+    anchor_id: int  # u32, P410 responder id
+    age_ms: int  # u16, RangeBatch.rover_time_ms minus the measurement's rover time
+    range_status: int  # u8, P410 rangeStatus
+    measurement_type: int  # u8, P410 bits: 1 PRM, 2 CRE, 4 FRE valid
+    prm_mm: int
+    cre_mm: int
+    fre_mm: int
+    prm_err_mm: int
+    cre_err_mm: int
+    fre_err_mm: int
+    requester_led_flags: int  # u16
+    responder_led_flags: int  # u16
+    noise: int  # u16
+    vpeak: int  # u16
+    predicted_mm: int | None  # the filter's predicted range, None if not evaluated
+    innovation_mm: int | None  # measured minus predicted
+    verdict: RangeVerdict
+
+    def _pack(self, w: Writer) -> None:
+        w.u32("anchor_id", self.anchor_id)
+        for name in ("age_ms",):
+            w.u16(name, saturate(check_int("AnchorRange", name, getattr(self, name)), 0, 0xFFFF))
+        w.u8("range_status", self.range_status)
+        w.u8("measurement_type", self.measurement_type)
+        for name in ("prm_mm", "cre_mm", "fre_mm", "prm_err_mm", "cre_err_mm", "fre_err_mm"):
+            w.u16(name, saturate(check_int("AnchorRange", name, getattr(self, name)), 0,
+                             _RANGE_MM_MAX))
+        w.u16("requester_led_flags", self.requester_led_flags)
+        w.u16("responder_led_flags", self.responder_led_flags)
+        w.u16("noise", self.noise)
+        w.u16("vpeak", self.vpeak)
+        if self.predicted_mm is None:
+            w.u16("predicted_mm", U16_NONE)
+        else:
+            p = check_int("AnchorRange", "predicted_mm", self.predicted_mm)
+            w.u16("predicted_mm", saturate(p, 0, _PREDICTED_MAX))
+        if self.innovation_mm is None:
+            w.i16("innovation_mm", I16_NONE)
+        else:
+            v = check_int("AnchorRange", "innovation_mm", self.innovation_mm)
+            w.i16("innovation_mm", saturate(v, -_INNOVATION_MAX, _INNOVATION_MAX))
+        w.enum("verdict", self.verdict, RangeVerdict)
+
+    @classmethod
+    def _unpack(cls, r: Reader) -> AnchorRange:
+        anchor_id = r.u32("anchor_id")
+        age = r.u16("age_ms")
+        status, mtype = r.u8("range_status"), r.u8("measurement_type")
+        prm, cre, fre = r.u16("prm_mm"), r.u16("cre_mm"), r.u16("fre_mm")
+        prm_err, cre_err, fre_err = r.u16("prm_err_mm"), r.u16("cre_err_mm"), r.u16("fre_err_mm")
+        req_led, resp_led = r.u16("requester_led_flags"), r.u16("responder_led_flags")
+        noise, vpeak = r.u16("noise"), r.u16("vpeak")
+        pred = r.u16("predicted_mm")
+        innov = r.i16("innovation_mm")
+        verdict = r.enum("verdict", RangeVerdict)
+        return cls(
+            anchor_id=anchor_id, age_ms=age, range_status=status, measurement_type=mtype,
+            prm_mm=prm, cre_mm=cre, fre_mm=fre,
+            prm_err_mm=prm_err, cre_err_mm=cre_err, fre_err_mm=fre_err,
+            requester_led_flags=req_led, responder_led_flags=resp_led, noise=noise, vpeak=vpeak,
+            predicted_mm=None if pred == U16_NONE else pred,
+            innovation_mm=None if innov == I16_NONE else innov,
+            verdict=verdict,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class RangeBatch:
+    """Rover -> host: up to ``MAX_RANGES_PER_FRAME`` anchor ranges (§4.3.2)."""
+
+    TYPE: ClassVar[MsgType] = MsgType.RANGES
+    rover_time_ms: int  # u32
+    ranges: tuple[AnchorRange, ...]
+
+    def _pack(self, w: Writer) -> None:
+        w.u32("rover_time_ms", self.rover_time_ms)
+        if not 1 <= len(self.ranges) <= MAX_RANGES_PER_FRAME:
+            raise LinkProtocolError(
+                f"RangeBatch.ranges: {len(self.ranges)} entries, expected 1..{MAX_RANGES_PER_FRAME}"
+            )
+        w.u8("count", len(self.ranges))
+        for entry in self.ranges:
+            if not isinstance(entry, AnchorRange):
+                raise LinkProtocolError(f"RangeBatch.ranges: {entry!r} is not an AnchorRange")
+            entry._pack(w)
+
+    @classmethod
+    def _unpack(cls, r: Reader) -> RangeBatch:
+        t = r.u32("rover_time_ms")
+        n = r.u8("count")
+        if not 1 <= n <= MAX_RANGES_PER_FRAME:
+            raise PayloadInvalid("bad_payload", f"RangeBatch.count: {n}")
+        return cls(t, tuple(AnchorRange._unpack(r) for _ in range(n)))
+
+
+@dataclass(frozen=True, slots=True)
+class LogEvent:
+    """Rover -> host log line (§4.7); fragmented when longer than one frame."""
+
+    TYPE: ClassVar[MsgType] = MsgType.LOG_EVENT
+    rover_time_ms: int  # u32
+    level: LogLevel
+    code: str  # ASCII <= 16, e.g. "EKF.GATE"
+    text: str  # UTF-8 <= 1000 bytes
+
+    def _pack(self, w: Writer) -> None:
+        w.u32("rover_time_ms", self.rover_time_ms)
+        w.enum("level", self.level, LogLevel)
+        w.ascii8("code", self.code, MAX_CODE_BYTES)
+        w.utf8("text", self.text, MAX_EVENT_TEXT_BYTES, wide=True)
+
+    @classmethod
+    def _unpack(cls, r: Reader) -> LogEvent:
+        t = r.u32("rover_time_ms")
+        level = r.enum("level", LogLevel)
+        code = r.ascii8("code")
+        return cls(t, level, code, r.utf8("text", wide=True, max_bytes=MAX_EVENT_TEXT_BYTES))

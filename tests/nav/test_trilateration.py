@@ -14,7 +14,6 @@ from rover_tui.nav.trilateration import (
     LocateResult,
     Locator,
     SiteLocator,
-    _gauss_newton,
     chi2_sf,
     crlb,
     crlb_rmse,
@@ -23,6 +22,7 @@ from rover_tui.nav.trilateration import (
     locate,
     locate_on_site,
 )
+from rover_tui.nav.trilateration.core import _gauss_newton
 
 SITES = Path(__file__).resolve().parents[2] / "sites"
 TRI = DEFAULT_SITE.positions_m(2)  # the thesis triangle

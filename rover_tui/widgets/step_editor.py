@@ -1,0 +1,191 @@
+"""Modal forms of the structured mission editor: choose a step kind, edit one step.
+
+The :class:`StepEditor` shows one input per field of the step kind (``step_form.FIELDS``),
+checks every keystroke with ``step_form.check_step`` (the nav core's limits and messages,
+the step checked in place in the mission, the path against the site) and shows each
+message under its field. It returns the new step only when it is valid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import ClassVar
+
+from textual import on
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.screen import ModalScreen
+from textual.widgets import Button, Input, Label, OptionList, Static
+from textual.widgets.option_list import Option
+
+from rover_tui.nav.mission import Mission, SiteLike, Step
+from rover_tui.widgets.file_dialogs import DIALOG_CSS
+from rover_tui.widgets.step_form import (
+    FIELDS,
+    KINDS,
+    StepCheck,
+    StepKind,
+    check_step,
+    initial_values,
+)
+
+__all__ = ["StepEditor", "StepKindPicker"]
+
+_KIND_HELP: Mapping[StepKind, str] = {
+    "forward": "drive straight along the current heading (cm)",
+    "turn": "turn on the spot (degrees, positive = left)",
+    "wait": "hold still (seconds)",
+    "goto": "turn towards a site point, then drive to it (cm)",
+}
+
+
+class StepKindPicker(ModalScreen[StepKind | None]):
+    """Which kind of step to add; returns the kind, or None when cancelled."""
+
+    DEFAULT_CSS = "StepKindPicker {" + DIALOG_CSS + "& OptionList { height: auto; } }"
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("f", "pick('forward')", "Forward", id="mission.kind.forward",
+                tooltip="Add a forward step."),
+        Binding("t", "pick('turn')", "Turn", id="mission.kind.turn", tooltip="Add a turn step."),
+        Binding("w", "pick('wait')", "Wait", id="mission.kind.wait", tooltip="Add a wait step."),
+        Binding("g", "pick('goto')", "Goto", id="mission.kind.goto", tooltip="Add a goto step."),
+        Binding("escape", "cancel", "Cancel", id="dialog.cancel",
+                tooltip="Close without adding a step."),
+    ]
+
+    def compose(self) -> ComposeResult:
+        with Vertical():
+            yield Label("Add a step", classes="dialog-title")
+            yield OptionList(
+                *(
+                    Option(f"[b]{kind[0]}[/b]  {kind:<8} {_KIND_HELP[kind]}", id=kind)
+                    for kind in KINDS
+                ),
+                id="kinds",
+            )
+
+    def on_mount(self) -> None:
+        self.query_one("#kinds", OptionList).highlighted = 0
+
+    @on(OptionList.OptionSelected, "#kinds")
+    def _selected(self, event: OptionList.OptionSelected) -> None:
+        self.dismiss(KINDS[event.option_index])
+
+    def action_pick(self, kind: StepKind) -> None:
+        self.dismiss(kind)
+
+    def action_cancel(self) -> None:
+        self.dismiss(None)
+
+
+class StepEditor(ModalScreen[Step | None]):
+    """Edit (or create) step ``index`` of ``mission``; returns the valid step or None."""
+
+    DEFAULT_CSS = (
+        "StepEditor {"
+        + DIALOG_CSS
+        + """
+        & .field { height: auto; margin-bottom: 1; }
+        & .field-row { height: 1; }
+        & .field-row Label { width: 16; padding: 0 1 0 0; }
+        & .field-row Input { width: 1fr; }
+        & .field-row Input.-invalid { background: $error 20%; }
+        & .field-hint { color: $text-muted; padding-left: 16; height: auto; }
+        & .field-error { color: $text-error; padding-left: 16; height: auto; }
+        & #other-errors { color: $text-error; height: auto; }
+        }"""
+    )
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("escape", "cancel", "Cancel", id="dialog.cancel",
+                tooltip="Close the form without changing the mission."),
+    ]
+
+    def __init__(
+        self,
+        kind: StepKind,
+        mission: Mission,
+        index: int,
+        *,
+        insert: bool,
+        site: SiteLike | None = None,
+        step: Step | None = None,
+    ) -> None:
+        super().__init__()
+        self._kind = kind
+        self._mission = mission
+        self._index = index
+        self._insert = insert
+        self._site = site
+        self._values = initial_values(kind, step)
+        self._check: StepCheck | None = None
+
+    @property
+    def check(self) -> StepCheck | None:
+        """The last check of the form's fields."""
+        return self._check
+
+    def compose(self) -> ComposeResult:
+        verb = "New" if self._insert else "Edit"
+        with Vertical():
+            yield Label(f"{verb} step {self._index + 1}: {self._kind}", classes="dialog-title")
+            for spec in FIELDS[self._kind]:
+                with Vertical(classes="field"):
+                    with Horizontal(classes="field-row"):
+                        yield Label(f"{spec.label} ({spec.unit})")
+                        yield Input(
+                            self._values.get(spec.name, ""),
+                            type="number",
+                            valid_empty=True,
+                            placeholder="" if spec.required else "mission default",
+                            compact=True,  # one row per field: a goto form fits 80 x 24
+                            id=f"field-{spec.name}",
+                        )
+                    yield Static(spec.hint, classes="field-hint")
+                    yield Static("", classes="field-error", id=f"error-{spec.name}")
+            yield Static("", id="other-errors")
+            with Horizontal(classes="dialog-buttons"):
+                yield Button("OK", variant="primary", id="ok", compact=True)
+                yield Button("Cancel", id="cancel", compact=True)
+
+    def on_mount(self) -> None:
+        self._recheck()
+
+    def _field_values(self) -> dict[str, str]:
+        return {
+            spec.name: self.query_one(f"#field-{spec.name}", Input).value
+            for spec in FIELDS[self._kind]
+        }
+
+    def _recheck(self) -> StepCheck:
+        check = check_step(
+            self._kind,
+            self._field_values(),
+            self._mission,
+            self._index,
+            insert=self._insert,
+            site=self._site,
+        )
+        self._check = check
+        for spec in FIELDS[self._kind]:
+            message = check.field_errors.get(spec.name, "")
+            self.query_one(f"#error-{spec.name}", Static).update(message)
+            self.query_one(f"#field-{spec.name}", Input).set_class(bool(message), "-invalid")
+        self.query_one("#other-errors", Static).update("\n".join(check.other_errors))
+        self.query_one("#ok", Button).disabled = not check.ok
+        return check
+
+    @on(Input.Changed)
+    def _changed(self) -> None:
+        self._recheck()
+
+    @on(Input.Submitted)
+    @on(Button.Pressed, "#ok")
+    def _submit(self) -> None:
+        check = self._recheck()
+        if check.ok:
+            self.dismiss(check.step)
+
+    @on(Button.Pressed, "#cancel")
+    def action_cancel(self) -> None:
+        self.dismiss(None)

@@ -22,8 +22,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-from rover_tui.link import rcm, xbee, xbus
+from rover_tui.link import hostlink, rcm, xbee, xbus
 from rover_tui.link.framing import BadFrame
+from rover_tui.nav.types import RunState
 
 CHUNK_BYTES = 64
 REPEATS = 9
@@ -71,6 +72,15 @@ MTDATA2_WIDE = xbus.MtData2(
     status_word=3,
 )
 
+TELEMETRY = hostlink.Telemetry(
+    rover_time_ms=123456, plan_id=0xC44EFB30, state=RunState.RUNNING,
+    flags=hostlink.TelemetryFlags.POSITION_VALID | hostlink.TelemetryFlags.IMU_OK,
+    step_index=2, step_count=7, x_mm=1523, y_mm=-2048, vx_mm_s=70, vy_mm_s=-1,
+    cov=hostlink.StateCovariance(std_x_mm=4.5, std_y_mm=5.0, std_vx_mm_s=3.0, std_vy_mm_s=3.5),
+    fix=hostlink.Fix(x_mm=1530, y_mm=-2040, age_ms=85), imu_yaw_deg=-87.25, heading_deg=92.5,
+    heading_std_deg=0.75, yaw_offset_deg=179.75, left_pwm_pct=70, right_pwm_pct=50,
+)  # fmt: skip
+
 CASES: list[Case] = [
     Case(
         "rcm",
@@ -113,6 +123,15 @@ CASES: list[Case] = [
         lambda: xbee.XbeeDecoder(escaped=True),
         lambda: xbee.encode(xbee.Rx16Packet(0x0001, -40, bytes(range(60))), escaped=True),
         rate_hz=14.0,
+    ),
+    # Our host link: the telemetry frame the rover sends at 10 Hz (decoded on the host).
+    Case(
+        "link",
+        "Telemetry",
+        hostlink.encode(TELEMETRY, seq=1),
+        hostlink.LinkDecoder,
+        lambda: hostlink.encode(TELEMETRY, seq=1),
+        rate_hz=10.0,
     ),
 ]
 

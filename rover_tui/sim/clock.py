@@ -1,0 +1,42 @@
+"""The simulation's virtual clock: one ``now_s`` that only moves forward.
+
+Everything in ``rover_tui.sim`` takes time from here (or as an explicit ``now_s``), never
+from the wall clock, so a run is a pure function of its inputs and can go as fast as the
+CPU allows. Only ``pty_bridge`` maps wall time onto this clock.
+"""
+
+from __future__ import annotations
+
+import math
+
+from rover_tui.errors import RoverError
+
+
+class ClockError(RoverError, ValueError):
+    """The clock was asked to go backwards or to a non-finite time."""
+
+
+class VirtualClock:
+    """Seconds on the simulation's time line; ``advance_to`` never goes backwards."""
+
+    __slots__ = ("_now_s",)
+
+    def __init__(self, start_s: float = 0.0) -> None:
+        if not math.isfinite(start_s):
+            raise ClockError(f"start_s must be finite; got {start_s!r}")
+        self._now_s = float(start_s)
+
+    @property
+    def now_s(self) -> float:
+        return self._now_s
+
+    def advance_to(self, t_s: float) -> None:
+        """Move to ``t_s``; equal times are a no-op, earlier or non-finite ones raise."""
+        if not math.isfinite(t_s):
+            raise ClockError(f"cannot advance to a non-finite time {t_s!r}")
+        if t_s < self._now_s:
+            raise ClockError(f"clock cannot go backwards: now {self._now_s!r} s, asked {t_s!r} s")
+        self._now_s = float(t_s)
+
+    def __repr__(self) -> str:
+        return f"VirtualClock(now_s={self._now_s!r})"

@@ -1,0 +1,72 @@
+"""The event log: rover log lines, operator actions and link changes, newest last.
+
+Rows are appended incrementally (only rows not shown yet are written), so a 10 Hz update
+costs nothing when nothing happened; if the history no longer continues what is shown (a
+replay seeked backwards, a new session), the log is rewritten. Each row shows the session
+time, who (``rover``/``you``/``link``), the level as a word and its code and text, and
+warnings and errors are coloured.
+"""
+
+from __future__ import annotations
+
+from rich.text import Text
+from textual.widgets import RichLog
+
+from rover_tui.host.view import EventRow, EventSource
+from rover_tui.link.hostlink import LogLevel
+
+__all__ = ["EventLog", "event_line"]
+
+_WHO = {EventSource.ROVER: "rover", EventSource.OPERATOR: "you", EventSource.LINK: "link"}
+_LEVEL_STYLE = {LogLevel.WARNING: "yellow", LogLevel.ERROR: "bold red",
+                LogLevel.CRITICAL: "bold white on red"}
+
+
+def event_line(row: EventRow) -> Text:
+    m, s = divmod(row.t_s, 60.0)
+    text = Text(f"{int(m):02d}:{s:04.1f} ", style="dim")
+    text.append(f"{_WHO[row.source]:5} ")
+    level = row.level.name
+    text.append(f"{level:<8} ", style=_LEVEL_STYLE.get(row.level, ""))
+    text.append(f"{row.code} ", style="bold")
+    text.append(row.text, style=_LEVEL_STYLE.get(row.level, ""))
+    return text
+
+
+class EventLog(RichLog):
+    """See the module docstring; ``show(rows)`` sets it."""
+
+    DEFAULT_CSS = """
+    EventLog {
+        height: 1fr;
+        min-height: 3;
+        overflow-x: hidden;
+    }
+    """
+
+    def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
+        super().__init__(id=id, classes=classes, max_lines=500, wrap=True, markup=False,
+                         highlight=False, min_width=40, auto_scroll=True)
+        self._last: EventRow | None = None
+        self._first: EventRow | None = None
+
+    def show(self, rows: tuple[EventRow, ...]) -> None:
+        if not rows:
+            if self._last is not None:
+                self.clear()
+                self._last = self._first = None
+            return
+        if rows[-1] is self._last:
+            return
+        start = 0
+        if self._last is not None:
+            for i in range(len(rows) - 1, -1, -1):
+                if rows[i] is self._last:
+                    start = i + 1
+                    break
+            else:
+                self.clear()
+        for row in rows[start:]:
+            self.write(event_line(row))
+        self._last = rows[-1]
+        self._first = rows[0]

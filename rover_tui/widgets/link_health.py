@@ -1,0 +1,90 @@
+"""Link health: is the rover heard, how well, and who it is.
+
+Transport state and URL, the rover's id, software and protocol version (with a warning
+when the major differs), heartbeat age, packet loss, retries, round-trip time, and the
+counters of refused frames (CRC, malformed, authentication on both sides, XBee TX
+failures). ``health_text`` is pure, for the tests; the widget only shows it.
+"""
+
+from __future__ import annotations
+
+from rich.text import Text
+
+from rover_tui.host.view import LinkView
+from rover_tui.widgets.live_text import LiveText
+
+__all__ = ["LinkHealth", "compact_text", "health_text"]
+
+
+def health_text(link: LinkView) -> Text:
+    text = Text()
+    state = link.transport.value.upper() if link.transport is not None else "REPLAY"
+    bad = link.transport is not None and link.transport.value in ("lost", "closed")
+    text.append("port ", style="bold")
+    text.append(state, style="bold red" if bad else "bold green")
+    if link.url:
+        text.append(f" {link.url}")
+    text.append("\nrover ", style="bold")
+    if link.rover_id is None:
+        text.append("not heard", style="bold red" if link.auth_failures else "")
+    else:
+        proto = ("?" if link.rover_protocol is None
+                 else f"{link.rover_protocol[0]}.{link.rover_protocol[1]}")
+        text.append(f"{link.rover_id} · {link.rover_software or '?'} · protocol {proto}")
+        if link.protocol_mismatch:
+            text.append(" MISMATCH", style="bold red")
+    text.append("\nheartbeat ", style="bold")
+    age = link.heartbeat_age_s
+    if age is None:
+        text.append("none")
+    else:
+        text.append(f"{age:.1f} s ago", style="" if link.link_ok else "bold red")
+    rtt = "-" if link.rtt_s is None else f"{1000 * link.rtt_s:.0f} ms"
+    text.append(f"   rtt {rtt}")
+    text.append("\nloss ", style="bold")
+    loss = 100.0 * link.loss_ratio
+    text.append(f"{loss:.1f} %", style="bold red" if loss >= 5.0 else "")
+    text.append(f" ({link.frames_lost}/{link.frames_received + link.frames_lost})")
+    text.append(f"   retries {link.retries}")
+    text.append("\nerrors ", style="bold")
+    refused = (f"crc {link.crc_errors} bad {link.bad_frames} auth {link.auth_failures}"
+               f" refused by rover {link.rover_auth_failures}")
+    alarming = link.auth_failures or link.rover_auth_failures
+    text.append(refused, style="bold red" if alarming else "")
+    if link.radio_tx_failures:
+        text.append(f" · radio tx {link.radio_tx_failures}", style="bold red")
+    return text
+
+
+def compact_text(link: LinkView) -> Text:
+    """Two lines for short terminals: the pulse, then who and the error counters."""
+    text = Text()
+    age = link.heartbeat_age_s
+    text.append("hb ", style="bold")
+    text.append("none" if age is None else f"{age:.1f} s",
+                style="" if link.link_ok else "bold red")
+    loss = 100.0 * link.loss_ratio
+    text.append(f"  loss {loss:.1f} %", style="bold red" if loss >= 5.0 else "")
+    rtt = "-" if link.rtt_s is None else f"{1000 * link.rtt_s:.0f} ms"
+    text.append(f"  retries {link.retries}  rtt {rtt}")
+    who = "rover ?" if link.rover_id is None else f"rover {link.rover_id} {link.rover_software}"
+    text.append(f"\n{who}  ")
+    alarming = link.auth_failures or link.rover_auth_failures
+    text.append(f"crc {link.crc_errors} auth {link.auth_failures}/{link.rover_auth_failures}",
+                style="bold red" if alarming else "")
+    return text
+
+
+class LinkHealth(LiveText):
+    """See the module docstring; ``show(link)`` sets it."""
+
+    DEFAULT_CSS = """
+    LinkHealth {
+        height: auto;
+        padding: 0 1;
+    }
+    """
+
+    def show(self, link: LinkView, *, compact: bool = False) -> None:
+        text = compact_text(link) if compact else health_text(link)
+        self.show_text(text)

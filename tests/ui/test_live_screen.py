@@ -1,0 +1,219 @@
+"""The Live screen and its widgets on fixed views (no rover): what they show, which keys
+are enabled when, what they post, and that rendering is cheap (coalesced, throttled)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import pytest
+from textual.app import App
+
+from rover_tui.host.replay import LogPlayer, read_log
+from rover_tui.host.view import RoverView
+from rover_tui.link.transport import LinkState
+from rover_tui.messages import LinkData, PortState
+from rover_tui.nav.site import DEFAULT_SITE
+from rover_tui.nav.types import RunState
+from rover_tui.screens.live import PLOT_INTERVAL_S, LiveScreen
+from rover_tui.widgets.banner import StatusBanner, banner_text
+from rover_tui.widgets.compass import gauge_lines
+from rover_tui.widgets.event_log import EventLog, event_line
+from rover_tui.widgets.link_health import compact_text, health_text
+from rover_tui.widgets.range_table import HEADERS, table_text
+from rover_tui.widgets.replay_bar import ReplayStatus, replay_text
+from rover_tui.widgets.site_plot import SitePlot
+from rover_tui.widgets.state_panel import state_text
+from tests.host.fake_rover import KEY
+from tests.ui.snapshot_apps.live_data import SCENARIOS, view_in, wire_in
+from tests.ui.snapshot_apps.logs_app import make_logs
+
+
+class Host(App[None]):
+    """Mounts a LiveScreen and records what it posts."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.posted: list[Any] = []
+        self.live = LiveScreen(DEFAULT_SITE)
+
+    def on_mount(self) -> None:
+        self.push_screen(self.live)
+
+    def on_live_screen_action_requested(self, m: LiveScreen.ActionRequested) -> None:
+        self.posted.append(("action", m.action))
+
+    def on_live_screen_replay_control(self, m: LiveScreen.ReplayControl) -> None:
+        self.posted.append(("replay", m.command, m.value))
+
+
+@pytest.fixture(scope="module")
+def views() -> dict[str, RoverView]:
+    return {s: view_in(s) for s in SCENARIOS}
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40), (200, 60)])
+async def test_every_scenario_renders_without_errors(views: dict[str, RoverView],
+                                                      size: tuple[int, int]) -> None:
+    app = Host()
+    async with app.run_test(size=size) as pilot:
+        for v in views.values():
+            app.live.show(v)
+            await pilot.pause()
+        assert app.live.view is views["idle"]
+
+
+def test_banner_text_for_each_alarm(views: dict[str, RoverView]) -> None:
+    assert banner_text(None).plain == " f12 E-STOP  ○ starting"
+    running = banner_text(views["running"]).plain
+    assert running.startswith(" f12 E-STOP  ▶ RUNNING  step 3 of 8  plan 0x")
+    assert "hb 0.3 s  loss 0.0 %" in running
+    assert "⚠ LINK LOST  port lost: read failed" in banner_text(views["link_lost"]).plain
+    estop = banner_text(views["estopped"]).plain
+    assert estop.startswith(" f12 E-STOP  ■ E-STOPPED")
+    assert "\n■ E-STOPPED  latched on the rover" in estop
+    assert "✖ ROVER FAULT  FAULT: position lost" in banner_text(views["fault"]).plain
+
+
+async def test_banner_classes_follow_state_and_alarms(views: dict[str, RoverView]) -> None:
+    app = Host()
+    async with app.run_test(size=(120, 40)) as pilot:
+        banner = app.live.query_one("#banner", StatusBanner)
+        app.live.show(views["running"])
+        await pilot.pause()
+        assert banner.has_class("-state-running") and not banner.has_class("-alarm")
+        app.live.show(views["estopped"])
+        await pilot.pause()
+        assert banner.has_class("-state-estopped") and banner.has_class("-estop")
+        assert not banner.has_class("-state-running")
+        app.live.show(views["link_lost"])
+        await pilot.pause()
+        assert banner.has_class("-alarm") and not banner.has_class("-estop")
+
+
+def test_range_table_text_flags_nlos_by_word_and_colour(views: dict[str, RoverView]) -> None:
+    text = table_text(views["running"].anchors)
+    lines = text.plain.splitlines()
+    assert lines[0].split() == [w for h in HEADERS for w in h.split()]
+    assert lines[3].startswith("106!") and "NLOS LOW-SNR" in lines[3] and "rej gate" in lines[3]
+    styles = {str(s.style) for s in text.spans if "NLOS" in text.plain[s.start:s.end]}
+    assert any("red" in st for st in styles)
+    assert "no range reports yet" in table_text(()).plain
+
+
+def test_panels_text(views: dict[str, RoverView]) -> None:
+    s = state_text(views["running"], heading=True).plain
+    assert "RUNNING  step 3 of 8  plan 0x" in s and "±21.5 mm" in s and "heading 90.00°" in s
+    assert "fix (1.012, 0.236) m  40 ms old" in s and "last START: accepted" in s
+    assert "no telemetry yet" in state_text(dataclasses.replace(views["idle"],
+                                                                telemetry=None)).plain
+    h = health_text(views["running"].link).plain
+    assert "port OPEN socket://127.0.0.1:54321" in h and "rover 3 · fake-1.0 · protocol 1.0" in h
+    assert "loss 0.0 %" in h and "retries 0" in h
+    c = compact_text(views["link_lost"].link).plain
+    assert c.startswith("hb 4.") and "retries" in c
+    assert any("↑" in line for line in gauge_lines(90.0))
+    assert all("↑" not in line for line in gauge_lines(None))
+    row = views["estopped"].events[-1]
+    assert event_line(row).plain.split()[1:3] == ["link", "INFO"]
+    bar = replay_text(ReplayStatus("session-x", 30.0, 60.0, 2.0, True, False)).plain
+    assert bar.startswith("▶ PLAYING replay session-x  00:30.0 / 01:00.0  ×2")
+    assert "another key" in bar
+
+
+async def test_keys_are_enabled_only_when_the_rover_can_take_them(
+        views: dict[str, RoverView]) -> None:
+    app = Host()
+    async with app.run_test(size=(120, 40)) as pilot:
+        live = app.live
+        live.show(views["idle"])
+        await pilot.pause()
+        assert live.check_action("upload", ()) is True
+        assert live.check_action("start", ()) is None  # nothing uploaded
+        assert live.check_action("resume", ()) is False  # hidden: pause shows
+        live.show(views["running"])
+        await pilot.pause()
+        assert live.check_action("pause", ()) and live.check_action("abort", ())
+        assert live.check_action("start", ()) is None and live.check_action("reset", ()) is None
+        live.show(views["paused"])
+        await pilot.pause()
+        assert live.check_action("pause", ()) is False and live.check_action("resume", ())
+        live.show(views["estopped"])
+        await pilot.pause()
+        assert live.check_action("reset", ()) and live.check_action("pause", ()) is None
+        for key, action in (("u", "upload"), ("r", "reset")):
+            await pilot.press(key)
+            await pilot.pause()
+            assert app.posted[-1] == ("action", action)
+        assert live.check_action("replay_toggle", ()) is False
+        n = len(app.posted)
+        await pilot.press("space")
+        assert len(app.posted) == n  # no replay: the key does nothing
+
+
+async def test_replay_keys_post_controls_and_operator_keys_are_hidden(tmp_path: Path) -> None:
+    log = read_log(make_logs(tmp_path)[0])
+    player = LogPlayer(log, KEY)
+    player.seek(5.0)
+    status = ReplayStatus(log.path.stem, 5.0, log.duration_s, 1.0, False, True)
+    app = Host()
+    async with app.run_test(size=(120, 40)) as pilot:
+        app.live.show(player.view(), status, live=view_in("estopped"))
+        await pilot.pause()
+        assert app.live.check_action("upload", ()) is False
+        assert "E-STOPPED" in str(app.live.query_one("#banner", StatusBanner).render())
+        await pilot.press("space", "right", "left", "plus", "minus", "escape")
+        await pilot.pause()
+        assert app.posted == [("replay", "toggle", 0.0), ("replay", "seek", 5.0),
+                              ("replay", "seek", -5.0), ("replay", "speed", 1.0),
+                              ("replay", "speed", -1.0), ("replay", "exit", 0.0)]
+
+
+async def test_plot_is_redrawn_at_most_twice_a_second_and_only_on_change() -> None:
+    w = wire_in("running")
+    app = Host()
+    async with app.run_test(size=(120, 40)) as pilot:
+        plot = app.live.query_one("#track", SitePlot)
+        calls: list[float] = []
+        original = plot.set_track
+        plot.set_track = lambda pts: (calls.append(w.now_s), original(pts))  # type: ignore[method-assign]
+        for _ in range(20):  # 2 s at 10 Hz, the rover moving
+            w.run(0.1)
+            app.live.show(w.host.view(w.now_s))
+            await pilot.pause()
+        assert 3 <= len(calls) <= 2.0 / PLOT_INTERVAL_S + 1
+        w.rover.state = RunState.PAUSED
+        w.rover._set(RunState.PAUSED)
+        w.run(0.5)
+        before = len(calls)
+        v = w.host.view(w.now_s)
+        for _ in range(10):  # the same view again and again: no redraw
+            app.live.show(v)
+            await pilot.pause()
+        assert len(calls) <= before + 1
+
+
+async def test_event_log_appends_only_new_rows_and_rewrites_after_a_rewind(
+        views: dict[str, RoverView]) -> None:
+    app = Host()
+    async with app.run_test(size=(120, 40)) as pilot:
+        log = app.live.query_one("#events", EventLog)
+        app.live.show(views["running"])
+        await pilot.pause()
+        n = len(log.lines)
+        assert n == len(views["running"].events)
+        app.live.show(views["running"])
+        await pilot.pause()
+        assert len(log.lines) == n
+        app.live.show(views["idle"])  # another history: rewritten
+        await pilot.pause()
+        assert len(log.lines) == len(views["idle"].events)
+
+
+def test_link_data_messages_coalesce_without_losing_bytes() -> None:
+    a, b, c = LinkData(b"ab", 1.0), LinkData(b"cd", 2.0), LinkData(b"e", 3.0)
+    assert a.can_replace(b) and b.can_replace(c)
+    assert c.chunks == [(b"ab", 1.0), (b"cd", 2.0), (b"e", 3.0)] and c.total_bytes == 5
+    assert not c.can_replace(PortState(LinkState.OPEN, "x", 4.0))
+    assert c.chunks and c.total_bytes == 5

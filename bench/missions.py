@@ -1,0 +1,317 @@
+"""Mission benchmark: every mission over many seeds in simulation, and the runner's own cost.
+
+    .venv/bin/python bench/missions.py            # 20 seeds, ~30 s realtime runs
+    .venv/bin/python bench/missions.py --quick    # 3 seeds, ~10 s realtime runs
+
+Part 1 (accuracy and speed): each mission in missions/ with the default sim config
+(``SimConfig(seed=k)``) through the whole runner (``rover.simrun``: RoverCore, SimLoop, the
+in-process operator uploading and starting the mission over the link bytes), as fast as
+the CPU allows. Per mission and overall: median and 95th percentile of the stop error
+(truth at the end of each forward leg vs its target), of the cross-track RMSE (truth vs
+the planned segments) and of the turn error (truth heading at the end of each turn vs the
+planned heading, absolute), and the speed-up over real time (simulated time / wall time
+and / CPU time of this process).
+
+Part 2 (runner cost, as on the BeagleBone): the runner in hardware mode (``rover-runner
+--config``) in its own process, the simulated RCM (PII 5) and MTi (100 Hz) served on
+pseudo-terminals by the simulator's pty bridge (``python -m rover_tui.sim.cli``) in
+another process, the motors written to a fake sysfs tree the bridge mirrors into the
+world, and this process as the operator on a third pty (transparent XBee). A ~30 s
+mission; the runner's CPU (utime + stime from /proc) over the mission's wall time is its
+share of one core. For comparison, the same mission with the simulator in the runner's
+process (``--sim --speed realtime``). Also the runner's start-up time (spawn to first
+heartbeat on the link) and peak RSS (VmHWM).
+
+Bars (PASS/FAIL, exit status 1 if any fails): median stop error <= 1.0 cm, p95 <= 2.5 cm,
+cross-track RMSE <= 2 cm, turn error <= 1.5 deg, simulation >= 200x real time, runner CPU
+in real time <= 1 % of one core. The machine and its load are printed: figures on a
+shared machine are noisy, so CPU time (not wall time) is what is compared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import select
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from rover_tui.link.hostlink import TelemetryFlags, plan_id_of
+from rover_tui.link.hostlink_auth import load_key_file
+from rover_tui.link.hostlink_session import (
+    CommandAcked,
+    HostEndpoint,
+    TelemetryReceived,
+    UploadSucceeded,
+)
+from rover_tui.nav.mission import encode_plan, load_mission, parse_mission
+from rover_tui.nav.site import DEFAULT_SITE
+from rover_tui.nav.types import OperatorCommand, RunState
+from rover_tui.rover.config import RoverConfig
+from rover_tui.rover.hostports import PtyHostPort
+from rover_tui.rover.simrun import build, summary
+from rover_tui.sim.config import SimConfig
+
+KEY_FILE = ROOT / "configs" / "dev-link.key"
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def machine() -> str:
+    name = platform.processor()
+    if not name:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    return (f"machine: {name}, {os.cpu_count()} cores, {platform.platform()}, python "
+            f"{platform.python_version()}; load average {load}")
+
+
+def pct(values: list[float], q: float) -> float:
+    if not values:
+        return math.nan
+    s = sorted(values)
+    k = (len(s) - 1) * q
+    lo, hi = math.floor(k), math.ceil(k)
+    return s[lo] + (s[hi] - s[lo]) * (k - lo)
+
+
+# -- part 1 ---------------------------------------------------------------------------------
+def run_seeds(seeds: int) -> tuple[dict[str, dict[str, list[float]]], list[str]]:
+    rows: dict[str, dict[str, list[float]]] = {}
+    failures: list[str] = []
+    for path in sorted((ROOT / "missions").glob("*.yaml")):
+        m = load_mission(path, DEFAULT_SITE)
+        acc: dict[str, list[float]] = {k: [] for k in
+                                       ("stop", "xt", "turn", "sim", "wall", "cpu")}
+        for seed in range(seeds):
+            run = build(DEFAULT_SITE, SimConfig(seed=seed), RoverConfig(), mission=m)
+            w0, c0 = time.perf_counter(), time.process_time()
+            run.loop.run(run.limit_s)
+            s = summary(run, wall_s=time.perf_counter() - w0, cpu_s=time.process_time() - c0)
+            if s["status"] != "completed":
+                failures.append(f"{path.stem} seed {seed}: {s['status']} ({s.get('fault')})")
+            acc["stop"] += s["stop_errors_cm"]
+            acc["turn"] += [abs(h) for h in s["heading_errors_deg"]]
+            if s["cross_track_rmse_cm"] is not None:
+                acc["xt"].append(s["cross_track_rmse_cm"])
+            acc["sim"].append(s["sim_time_s"])
+            acc["wall"].append(s["wall_time_s"])
+            acc["cpu"].append(s["cpu_time_s"])
+            print(f"  {path.stem:14s} seed {seed:2d}: {s['status']:9s} stops "
+                  f"{s['stop_errors_cm']} turns {s['heading_errors_deg']} "
+                  f"x{s['sim_time_s'] / max(s['cpu_time_s'], 1e-9):.0f}", flush=True)
+        rows[path.stem] = acc
+    return rows, failures
+
+
+def table(rows: dict[str, dict[str, list[float]]]) -> dict[str, float]:
+    head = (f"{'mission':15s} {'runs':>4s} {'stop cm med':>11s} {'p95':>6s} "
+            f"{'xtrack cm med':>13s} {'p95':>6s} {'turn deg med':>12s} {'p95':>6s} "
+            f"{'sim/wall':>9s} {'sim/cpu':>8s}")
+    print(head)
+    print("-" * len(head))
+    allv: dict[str, list[float]] = {k: [] for k in ("stop", "xt", "turn", "sim", "wall", "cpu")}
+    for name, acc in [*rows.items(), ("ALL", allv)]:
+        if name != "ALL":
+            for k in allv:
+                allv[k] += acc[k]
+        runs = len(acc["sim"])
+        sw = sum(acc["sim"]) / max(sum(acc["wall"]), 1e-9)
+        sc = sum(acc["sim"]) / max(sum(acc["cpu"]), 1e-9)
+
+        def f(k: str, q: float, acc: dict[str, list[float]] = acc) -> str:
+            v = pct(acc[k], q)
+            return "-" if math.isnan(v) else f"{v:.2f}"
+
+        print(f"{name:15s} {runs:4d} {f('stop', .5):>11s} {f('stop', .95):>6s} "
+              f"{f('xt', .5):>13s} {f('xt', .95):>6s} {f('turn', .5):>12s} "
+              f"{f('turn', .95):>6s} {sw:8.0f}x {sc:7.0f}x")
+    return {"stop_med": pct(allv["stop"], .5), "stop_p95": pct(allv["stop"], .95),
+            "xt_med": pct(allv["xt"], .5), "xt_p95": pct(allv["xt"], .95),
+            "turn_med": pct(allv["turn"], .5), "turn_p95": pct(allv["turn"], .95),
+            "sim_cpu": sum(allv["sim"]) / max(sum(allv["cpu"]), 1e-9),
+            "sim_wall": sum(allv["sim"]) / max(sum(allv["wall"]), 1e-9)}
+
+
+# -- part 2 ---------------------------------------------------------------------------------
+def proc_cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
+
+
+def proc_hwm_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+def mission_text(seconds: float) -> str:
+    cm = max(20, round(7.0 * seconds))  # 7 cm/s
+    return (f"name: bench\nstart: {{x_cm: -150, y_cm: 200, heading_deg: 0}}\n"
+            f"steps:\n  - forward: {cm}\n")
+
+
+class Operator:
+    """This process as the operator's TUI, on a pty (the runner's XBee)."""
+
+    def __init__(self, port: PtyHostPort, plan: bytes) -> None:
+        self.port, self.plan = port, plan
+        self.ep = HostEndpoint(load_key_file(KEY_FILE), counter_offset=1024)
+        self.t0 = time.monotonic()
+        self.phase = "wait"
+        self.first_heartbeat_s: float | None = None
+        self.started_s: float | None = None
+        self.ended_s: float | None = None
+        self.state: RunState | None = None
+
+    def step(self, timeout: float) -> None:
+        now = time.monotonic() - self.t0
+        ready, _, _ = select.select([self.port.fileno()], [], [], timeout)
+        events = self.ep.receive(self.port.read_available(), now) if ready else []
+        events += self.ep.poll(now)
+        if self.ep.ready and self.first_heartbeat_s is None:
+            self.first_heartbeat_s = time.monotonic()
+        for ev in events:
+            if isinstance(ev, UploadSucceeded):
+                self.phase = "uploaded"
+            elif isinstance(ev, TelemetryReceived):
+                tm = ev.telemetry
+                self.state = tm.state
+                ok = TelemetryFlags.POSITION_VALID | TelemetryFlags.IMU_OK
+                if self.phase == "uploaded" and tm.flags & ok == ok:
+                    self.ep.command(OperatorCommand.START, now, plan_id=plan_id_of(self.plan))
+                    self.phase = "starting"
+                elif self.phase == "running" and tm.state is not RunState.RUNNING:
+                    self.ended_s = time.monotonic()
+                    self.phase = "done"
+            elif isinstance(ev, CommandAcked) and ev.command is OperatorCommand.START:
+                if ev.accepted:
+                    self.phase, self.started_s = "running", time.monotonic()
+                else:
+                    self.phase = "uploaded"
+        if self.phase == "wait" and self.ep.ready:
+            self.ep.upload(self.plan, now)
+            self.phase = "uploading"
+        for frame in self.ep.outgoing():
+            self.port.write(frame)
+
+
+def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = ()
+                       ) -> dict[str, float]:
+    """The runner alone (hardware mode) against the pty bridge in another process.
+    ``runner_prefix``: interpreter options for the runner (e.g. ``-m cProfile -o F``)."""
+    plan = encode_plan(parse_mission(mission_text(seconds)))
+    with tempfile.TemporaryDirectory(prefix="rover-bench-") as tmp:
+        d = Path(tmp)
+        bridge = subprocess.Popen(
+            [sys.executable, "-m", "rover_tui.sim.cli", "--sysfs", str(d / "sysfs"),
+             "--link-dir", str(d / "links"), "--start=-150,200,0",
+             "--duration", str(seconds + 60)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+        paths: dict[str, str] = {}
+        while len(paths) < 3 and bridge.stdout is not None:
+            line = bridge.stdout.readline()
+            if not line:
+                raise RuntimeError("the pty bridge exited")
+            name, _, path = line.strip().partition(": ")
+            paths[name] = path
+        host = PtyHostPort()
+        cfg = d / "rover.yaml"
+        cfg.write_text(
+            f"site: {ROOT / 'sites/default.yaml'}\n"
+            f"devices:\n  rcm: {{url: {paths['rcm']}}}\n  imu: {{url: {paths['imu']}}}\n"
+            f"  xbee: {{url: {host.path}}}\n"
+            f"link: {{key_file: {KEY_FILE}}}\nmotors: {{sysfs_root: {paths['sysfs']}}}\n"
+            f"log: {{path: {d / 'run.jsonl'}}}\n")
+        t_spawn = time.monotonic()
+        runner = subprocess.Popen([sys.executable, *(runner_prefix or ("-m", "rover_tui.rover.cli")),
+                                   "--config", str(cfg)], cwd=ROOT, stdout=subprocess.DEVNULL)
+        op = Operator(host, plan)
+        cpu0 = wall0 = math.nan
+        try:
+            deadline = time.monotonic() + seconds + 60
+            while op.phase != "done" and time.monotonic() < deadline:
+                op.step(0.02)
+                if op.phase == "running" and math.isnan(cpu0):
+                    cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
+            cpu1, wall1 = proc_cpu_s(runner.pid), time.monotonic()
+            hwm = proc_hwm_mb(runner.pid)
+        finally:
+            runner.terminate()
+            runner.wait(20)
+            bridge.terminate()
+            bridge.wait(20)
+            host.close()
+        if math.isnan(cpu0):
+            raise RuntimeError(f"the mission did not start (operator phase {op.phase})")
+        startup = (op.first_heartbeat_s or math.nan) - t_spawn
+        return {"cpu_pct": 100.0 * (cpu1 - cpu0) / (wall1 - wall0), "wall_s": wall1 - wall0,
+                "startup_s": startup, "rss_mb": hwm, "completed": float(op.phase == "done"),
+                "runner_exit": float(runner.returncode)}
+
+
+def in_process_cost(seconds: float) -> dict[str, float]:
+    m = parse_mission(mission_text(seconds))
+    run = build(DEFAULT_SITE, SimConfig(seed=1), RoverConfig(), mission=m, speed=1.0)
+    w0, c0 = time.monotonic(), time.process_time()
+    run.loop.run(run.limit_s)
+    w, c = time.monotonic() - w0, time.process_time() - c0
+    return {"cpu_pct": 100.0 * c / w, "wall_s": w,
+            "status": 1.0 if run.client is not None and run.client.status == "completed" else 0.0}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="3 seeds, 10 s realtime runs")
+    ap.add_argument("--seeds", type=int, help="seeds per mission (default 20, quick 3)")
+    args = ap.parse_args()
+    seeds = args.seeds or (3 if args.quick else 20)
+    seconds = 10.0 if args.quick else 30.0
+    print(machine())
+    print(f"\nPart 1: {seeds} seeds per mission, default sim config, --speed max")
+    rows, failures = run_seeds(seeds)
+    print()
+    agg = table(rows)
+    print(f"\nPart 2: runner cost in --speed realtime, PII 5, IMU 100 Hz, ~{seconds:.0f} s "
+          "mission")
+    split = split_process_cost(seconds)
+    inproc = in_process_cost(seconds)
+    print(f"  runner alone (hardware mode, devices on ptys in another process): "
+          f"{split['cpu_pct']:.2f} % of one core over {split['wall_s']:.1f} s; "
+          f"start-up (spawn to first heartbeat) {split['startup_s']:.2f} s; "
+          f"peak RSS {split['rss_mb']:.1f} MB")
+    print(f"  runner + simulator in one process (--sim --speed realtime): "
+          f"{inproc['cpu_pct']:.2f} % of one core over {inproc['wall_s']:.1f} s")
+    print(f"  {machine()}")
+    bars = [
+        ("median stop error <= 1.0 cm", agg["stop_med"] <= 1.0, f"{agg['stop_med']:.2f} cm"),
+        ("p95 stop error <= 2.5 cm", agg["stop_p95"] <= 2.5, f"{agg['stop_p95']:.2f} cm"),
+        ("cross-track RMSE <= 2 cm (p95)", agg["xt_p95"] <= 2.0, f"{agg['xt_p95']:.2f} cm"),
+        ("turn error <= 1.5 deg (p95)", agg["turn_p95"] <= 1.5, f"{agg['turn_p95']:.2f} deg"),
+        ("simulation >= 200x real time (CPU)", agg["sim_cpu"] >= 200, f"{agg['sim_cpu']:.0f}x"),
+        ("runner CPU in real time <= 1 % of a core", split["cpu_pct"] <= 1.0,
+         f"{split['cpu_pct']:.2f} %"),
+        ("every run completed", not failures, f"{len(failures)} failed"),
+    ]
+    print()
+    for text, ok, value in bars:
+        print(f"  {'PASS' if ok else 'FAIL'}  {text}: {value}")
+    for f in failures:
+        print(f"  failed run: {f}")
+    print(json.dumps({"part1": agg, "split": split, "in_process": inproc}))
+    return 0 if all(ok for _, ok, _ in bars) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

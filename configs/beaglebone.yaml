@@ -1,0 +1,51 @@
+# Rover config for the BeagleBone Black (thesis chapter 5): rover-runner --config FILE.
+# Relative paths are relative to this file. Every key is optional except devices.*.url.
+rover_id: 3                          # u16, announced in heartbeats
+site: /etc/rover-runner/site.yaml    # anchors (mm), the rover's radio id, the boundary
+control_hz: 50                       # executor / motor update rate
+
+devices:
+  # UART1 (P9.24 TX, P9.26 RX): the P410 RCM, 115200 8N1 (thesis 5.1.2).
+  rcm:  {url: /dev/ttyO1, baud: 115200}
+  # UART4 (P9.13 TX, P9.11 RX): the MTi-3; Euler + free acceleration at rate_hz.
+  imu:  {url: /dev/ttyO4, baud: 115200, rate_hz: 100}
+  # UART5 (P8.37 TX, P8.38 RX): the XBee to the operator's PC. mode: transparent (AP=0),
+  # api1 (AP=1) or api2 (AP=2, escaped); family and dest_addr are used in API mode.
+  xbee: {url: /dev/ttyO5, baud: 115200, mode: transparent, family: 802.15.4-16, dest_addr: 0x0001}
+
+link:
+  key_file: /etc/rover-runner/link.key   # 32-byte hex key, mode 0640 root:rover
+  telemetry_hz: 10                       # changeable at run time: link.telemetry_hz
+  ranges_hz: 5                           # RangeBatch frames/s (two anchors each)
+  budget_bytes_s: null                   # null: 60 % of the XBee UART byte rate
+
+ranging:
+  policy: default          # default (PRM, EKF) | strict | thesis (FRE, 6-average) | legacy-firmware
+  pii: 5                   # the thesis's choice: 8.5 ms conversations
+  antenna_mode: 0          # 0 A, 1 B, 2 TX A / RX B, 3 TX B / RX A, + 0x80 toggle
+  request_timeout_s: 0.1   # give up a RANGE_INFO after this
+  check_node_id: true      # the radio must be the site's rover radio
+
+filter:
+  kind: ekf                # ekf | thesis
+  params: {}               # nav.ekf.EkfParams overrides, e.g. {gate_probability: 0.999}
+
+control: {}                # nav.control.ControlParams overrides, e.g. {left_base_pct: 70}
+executor: {}               # nav.executor.ExecutorParams overrides
+
+safety:
+  watchdog_s: 0.2          # no motor update for this long: motors off (thread)
+  on_link_lost: continue   # continue | pause (PAUSE a running mission when the link drops)
+
+motors:
+  driver: sysfs            # sysfs | none
+  sysfs_root: /            # a fake tree for bench tests; / on the rover
+  period_ns: 50000         # 20 kHz PWM
+  # Chip numbers vary by kernel: check /sys/class/pwm/pwmchip*/device (deploy/README.md).
+  motor1: {pwm_chip: 4, pwm_index: 0, dir_gpio: 66}   # front-right  P9_14 EHRPWM1A, P8_7
+  motor2: {pwm_chip: 4, pwm_index: 1, dir_gpio: 67}   # front-left   P9_16 EHRPWM1B, P8_8
+  motor3: {pwm_chip: 7, pwm_index: 0, dir_gpio: 69}   # rear-right   P8_19 EHRPWM2A, P8_9
+  motor4: {pwm_chip: 7, pwm_index: 1, dir_gpio: 68}   # rear-left    P8_13 EHRPWM2B, P8_10
+
+log:
+  path: /var/lib/rover-runner/run-{boot}.jsonl   # {boot}: the boot id; null: no log

@@ -1,0 +1,206 @@
+"""The run log: append-only JSON lines, flushed every control tick, read back tolerantly.
+
+This module owns the log's file format. One JSON object per line, ``"k"`` naming the
+record kind and ``"t"`` its time (s, on the runner's clock; measurement time for ranges
+and IMU samples)::
+
+    hdr    version, software, boot id, nav settings (site, policy, filter, params), sim
+    rng    a range: raw RANGE_INFO fields, the policy's assessment, the filter's innovation
+    imu    an IMU sample: yaw (rad), packet counter
+    tick   a control cycle: estimate (or none), wheel command, executor state
+    op     an operator command (from the host, or the link-loss policy) and its result
+    plan   plan bytes received (hex) and whether they were loaded
+    param  a parameter change
+    ev     an event (executor, devices, link), as sent to the host
+    truth  ground truth (simulation only)
+    end    clean shutdown
+
+Inputs (measurement times, raw RANGE_INFO fields, IMU yaw, command times) are written
+with ``repr``, which round-trips floats exactly, so a replay feeds the navigation core the
+very same numbers; outputs are rounded for people, and each tick carries a CRC-32 of its
+exact estimate and wheel command, so a replay can check it reproduced them bit for bit.
+The hot records (rng, imu, tick) are formatted by hand: the runner writes ~216 lines/s
+(~30 kB/s) and must stay cheap on a 1 GHz Cortex-A8.
+
+Crash safety: lines are written to a buffered file and ``flush()``-ed once per tick (no
+fsync, which would stall the loop on an SD card), so a crash or a kill leaves every line
+up to the last flushed tick; a power cut can additionally lose what the kernel had not
+written back, but never leaves a hole. ``read_log`` accepts a torn last line and reports
+it; a bad line anywhere else is corruption (``LogError``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from rover_tui.errors import RoverError
+
+LOG_VERSION = 1
+
+
+class LogError(RoverError):
+    """A log that is not a valid prefix of a run log."""
+
+
+def _f(x: float | None) -> str:
+    """A JSON number (``repr``: exact round trip), ``null`` for None, NaN/inf as null."""
+    if x is None or not math.isfinite(x):
+        return "null"
+    return repr(float(x))
+
+
+def _r(x: float | None, digits: int) -> str:
+    """A rounded JSON number for informational fields (not replay inputs)."""
+    if x is None or not math.isfinite(x):
+        return "null"
+    return f"{x:.{digits}f}"
+
+
+class RunLog:
+    """Appends records to one file; ``flush()`` once per control tick."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        _drop_torn_tail(self.path)
+        self._file: IO[str] | None = open(self.path, "a", encoding="utf-8", buffering=65536)  # noqa: SIM115
+        self.lines = 0
+        self._why: dict[str, str] = {}
+
+    @property
+    def closed(self) -> bool:
+        return self._file is None
+
+    def _put(self, line: str) -> None:
+        if self._file is not None:
+            self._file.write(line)
+            self.lines += 1
+
+    def record(self, kind: str, t_s: float, **fields: Any) -> None:
+        """A general record (rare kinds): ``{"k": kind, "t": t_s, **fields}``."""
+        body = {"k": kind, "t": t_s, **fields}
+        self._put(json.dumps(body, separators=(",", ":"), allow_nan=False, default=str) + "\n")
+
+    def imu(self, t_s: float, yaw_rad: float, packet_counter: int | None) -> None:
+        pc = "null" if packet_counter is None else str(packet_counter)
+        self._put(f'{{"k":"imu","t":{_f(t_s)},"yaw":{_f(yaw_rad)},"pc":{pc}}}\n')
+
+    def range(self, t_s: float, t_read_s: float, raw: tuple[int, ...], accepted: bool,
+              range_m: float, sigma_m: float, why: str, predicted_m: float | None,
+              innovation_m: float | None, nis: float | None, filt: str, verdict: int) -> None:
+        """``raw``: the RANGE_INFO fields of ``RAW_FIELDS`` in that order. The measurement
+        time and the raw fields (the replay's inputs) are exact; the assessment and the
+        innovation (outputs, recomputed by a replay) are rounded to 0.1 mm."""
+        raw_text = ",".join(map(str, raw))
+        why_json = self._why.get(why)
+        if why_json is None:
+            why_json = json.dumps(why)
+            if len(self._why) < 256:  # a handful of reasons repeat
+                self._why[why] = why_json
+        self._put(
+            f'{{"k":"rng","t":{_f(t_s)},"rt":{_r(t_read_s, 6)},"raw":[{raw_text}],'
+            f'"ok":{"true" if accepted else "false"},"r":{_r(range_m, 4)},'
+            f'"s":{_r(sigma_m, 4)},"why":{why_json},"pred":{_r(predicted_m, 4)},'
+            f'"inn":{_r(innovation_m, 4)},"nis":{_r(nis, 3)},"f":"{filt}","v":{verdict}}}\n'
+        )
+
+    def tick(self, t_s: float, est: tuple[float, ...] | None, left_pct: float,
+             right_pct: float, state: int) -> None:
+        """``est``: (x, y, vx, vy, heading or nan, yaw offset or nan, std_x, std_y), written
+        rounded (10 um, 1e-5 rad) for people; ``d`` is a CRC-32 of the exact estimate and
+        command, which a replay must reproduce bit for bit."""
+        e = "null" if est is None else "[" + ",".join(_r(v, 5) for v in est) + "]"
+        self._put(f'{{"k":"tick","t":{_f(t_s)},"e":{e},"l":{_r(left_pct, 3)},'
+                  f'"r":{_r(right_pct, 3)},"s":{state},'
+                  f'"d":"{tick_digest(est, left_pct, right_pct)}"}}\n')
+
+    def flush(self) -> None:
+        if self._file is not None:
+            self._file.flush()
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.flush()
+            self._file.close()
+            self._file = None
+
+
+def tick_digest(est: tuple[float, ...] | None, left_pct: float, right_pct: float) -> str:
+    """CRC-32 (hex) of the exact bytes of an estimate row and a wheel command."""
+    values = (*(est or ()), left_pct, right_pct)
+    return f"{zlib.crc32(struct.pack(f'<{len(values)}d', *values)):08x}"
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut an unterminated last line (a crash mid-write) before appending a new run."""
+    if not path.is_file():  # new, or a pipe / device (e.g. a FIFO a tool reads)
+        return
+    try:
+        with open(path, "r+b") as f:
+            size = f.seek(0, 2)
+            if size == 0:
+                return
+            f.seek(max(0, size - 65536))
+            chunk = f.read()
+            if chunk.endswith(b"\n"):
+                return
+            cut = chunk.rfind(b"\n")
+            f.truncate(size - len(chunk) + cut + 1 if cut >= 0 else 0)
+    except FileNotFoundError:
+        return
+
+
+# RANGE_INFO fields kept in a "rng" record's "raw" list, in this order.
+RAW_FIELDS = (
+    "msg_id", "responder_id", "range_status", "antenna_mode", "stopwatch_ms", "prm_mm",
+    "cre_mm", "fre_mm", "prm_err_mm", "cre_err_mm", "fre_err_mm", "frv_mm_s",
+    "frv_err_mm_s", "measurement_type", "req_led_flags", "resp_led_flags", "noise",
+    "vpeak", "coarse_tof_bins", "timestamp_ms",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class LogRead:
+    """What ``read_log`` found: the records, and whether the last line was torn."""
+
+    records: list[dict[str, Any]]
+    torn_tail: bool
+    path: Path
+
+    def of_kind(self, kind: str) -> Iterator[dict[str, Any]]:
+        return (r for r in self.records if r.get("k") == kind)
+
+    @property
+    def header(self) -> dict[str, Any] | None:
+        first = self.records[0] if self.records else None
+        return first if first is not None and first.get("k") == "hdr" else None
+
+
+def read_log(path: str | Path) -> LogRead:
+    """Every complete record of a log; a torn (unterminated or unparsable) last line is
+    dropped and reported, a bad line before it raises ``LogError``."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise LogError(f"{p}: cannot read the log: {exc.strerror}") from None
+    lines = data.split(b"\n")
+    tail = lines.pop()  # b"" when the file ends with a newline
+    records: list[dict[str, Any]] = []
+    torn = bool(tail)
+    for i, raw in enumerate(lines):
+        try:
+            rec = json.loads(raw)
+            if not isinstance(rec, dict) or "k" not in rec:
+                raise ValueError("not a record")
+        except ValueError as exc:
+            raise LogError(f"{p}: line {i + 1} is not a log record ({exc})") from None
+        records.append(rec)
+    return LogRead(records, torn, p)

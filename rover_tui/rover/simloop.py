@@ -1,0 +1,225 @@
+"""``SimLoop``: the runner on the simulation's virtual clock, jumping from event to event.
+
+This module owns the simulated counterpart of ``RealtimeLoop``. It drives the same
+``RoverCore`` with the same ``link.transport.PolledLink`` ports (opened through
+``SimRig.open_port``, so an unplugged simulated cable is lost and re-opened exactly like a
+USB adapter), but time is the rig's ``VirtualClock``: each step jumps to the earliest of
+the next control tick, the RCM's next complete frame (not before its RANGE_INFO can be in,
+as the realtime loop does), the core's next device timeout and a port's reconnect time.
+There it advances the world (``SimRig.advance_to``), reads what arrived (the IMU once per
+tick, as on hardware: its samples carry their own time), ticks, writes requests and
+applies the motor command (``SimDriver``, whose watchdog rule is checked on the virtual
+clock at every step). Cable faults take effect at the next step after their time.
+
+The host side is either an in-process ``MissionClient`` (bytes passed directly at the
+virtual time) or a server port (``hostports``) for a real operator TUI. ``speed``: None
+runs as fast as the CPU allows; a factor X paces virtual time to X times the wall clock
+(``realtime`` is 1), waiting on the host port meanwhile so that its bytes are handled as
+they come.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import time
+from collections.abc import Callable
+from typing import Any
+
+from rover_tui.link.transport import LinkState, PolledLink
+from rover_tui.rover.core import RoverCore
+from rover_tui.rover.motors import SimDriver
+from rover_tui.rover.selfhost import MissionClient
+
+
+class SimLoop:
+    """See the module docstring."""
+
+    def __init__(self, core: RoverCore, rig: Any, motors: SimDriver, *,
+                 control_hz: float = 50.0, client: MissionClient | None = None,
+                 host_port: Any = None, speed: float | None = None, truth_hz: float = 10.0,
+                 wall_clock: Callable[[], float] = time.monotonic) -> None:
+        self.core = core
+        self.rig = rig
+        self.motors = motors
+        self.period_s = 1.0 / control_hz
+        self.client = client
+        self.host_port = host_port
+        self.speed = speed
+        self.wall_clock = wall_clock
+        self.truth_dt_s = 1.0 / truth_hz if truth_hz > 0 else math.inf
+        self._next_truth_s = rig.now_s
+        self.ticks = 0
+        self.steps = 0
+        self.watchdog_trips = 0
+        self._stop = False
+        self._tripped = False
+        self.links: dict[str, PolledLink] = {}
+        for name in ("rcm", "imu"):
+            self.links[name] = PolledLink(f"sim://{name}", self._on_state(name),
+                                          opener=rig.open_port)
+        self._next_tick_s = rig.now_s
+        self.on_tick: Callable[[float], None] | None = None  # called after each tick
+
+    def _on_state(self, name: str) -> Callable[[LinkState, str], None]:
+        def on_state(state: LinkState, detail: str) -> None:
+            if state is LinkState.OPEN:
+                self.core.port_opened(name, self.rig.now_s)
+            elif state is LinkState.LOST:
+                self.core.port_lost(name, self.rig.now_s, detail)
+        return on_state
+
+    def stop(self) -> None:
+        self._stop = True
+
+    @property
+    def now_s(self) -> float:
+        return float(self.rig.now_s)
+
+    def _write(self, now_s: float) -> None:
+        for name, data in self.core.take_writes():
+            if name == "host":
+                if self.client is not None:
+                    self.client.receive(data, now_s)
+                if self.host_port is not None:
+                    self.host_port.write(data)
+            else:
+                self.links[name].write(data)
+
+    def _next_event_s(self, now_s: float) -> float:
+        t = self._next_tick_s
+        deadline = self.core.next_deadline_s()
+        if deadline is not None and deadline < t:
+            t = deadline
+        for name, link in self.links.items():
+            wait = link.service(now_s)
+            if wait is not None:
+                t = min(t, now_s + wait)
+                continue
+            if name == "imu":
+                continue  # read once per tick, as the realtime loop does
+            device = self.rig.port(name)
+            if not (device.plugged and device.is_open):
+                continue
+            ev: float | None = device.device.next_event_s()
+            if ev is not None:
+                t = min(t, max(ev, self.core.rcm.quiet_until_s()))
+        # Cable faults need no wake-up of their own: the next tick (<= 20 ms) applies them.
+        return max(float(t), now_s)
+
+    def _pace(self, t_s: float, t0_s: float, wall0_s: float) -> None:
+        """Wait until the wall clock reaches ``t_s``'s turn; handle host bytes meanwhile."""
+        assert self.speed is not None
+        while not self._stop:
+            wait = wall0_s + (t_s - t0_s) / self.speed - self.wall_clock()
+            if wait <= 0:
+                return
+            port = self.host_port
+            if port is None:
+                time.sleep(wait)
+                return
+            port.service()
+            try:
+                ready, _, _ = select.select([port.fileno()], [], [], wait)
+            except (OSError, ValueError):
+                ready = []
+            if ready:
+                data = port.read_available()
+                if data:
+                    now = min(t_s, t0_s + (self.wall_clock() - wall0_s) * self.speed)
+                    self.rig.advance_to(max(now, self.rig.now_s))
+                    self.core.receive("host", data, self.now_s)
+                    self._write(self.now_s)
+                    self._apply_wheels(self.now_s)
+
+    def _apply_wheels(self, now_s: float) -> None:
+        cmd = self.core.wheels
+        if cmd != self.motors.last_command and not self.motors.tripped:
+            self.motors.set(cmd, now_s)
+
+    def run(self, until_s: float = math.inf, *, close: bool = True) -> None:
+        """Run until ``until_s`` (virtual), ``stop()``, or the client has finished; then
+        (``close``) stop the motors and close the core. ``close=False`` lets a caller run
+        on in steps."""
+        core, rig = self.core, self.rig
+        t0, wall0 = self.now_s, self.wall_clock()
+        for link in self.links.values():
+            link.service(self.now_s)
+        self._stop = False
+        try:
+            while not self._stop:
+                now = self.now_s
+                if self.client is not None and self.client.finished:
+                    break
+                t = min(self._next_event_s(now), until_s)
+                if self.speed is not None:
+                    self._pace(t, t0, wall0)
+                    if self._stop:
+                        break
+                    t = max(t, self.now_s)
+                rig.advance_to(t)
+                self.steps += 1
+                if self.motors.check_watchdog(t) and not self._tripped:
+                    self._tripped = True
+                    self.watchdog_trips += 1
+                    core.motor_watchdog_tripped(t)
+                is_tick = t >= self._next_tick_s
+                if t >= core.rcm.quiet_until_s():
+                    data = self.links["rcm"].read_available()
+                    if data:
+                        core.receive("rcm", data, t)
+                        self._write(t)
+                if is_tick:
+                    data = self.links["imu"].read_available()
+                    if data:
+                        core.receive("imu", data, t)
+                if self.host_port is not None and self.speed is None:
+                    self.host_port.service()
+                    data = self.host_port.read_available()
+                    if data:
+                        core.receive("host", data, t)
+                if is_tick:
+                    self._tick(t)
+                else:
+                    deadline = core.next_deadline_s()
+                    if deadline is not None and t >= deadline:
+                        core.tick_devices(t)
+                self._write(t)
+                self._apply_wheels(t)
+                if t >= until_s:
+                    break
+        finally:
+            if close:
+                now = self.now_s
+                core.close(now, "stopped")
+                self.motors.set(core.wheels, now)
+                self._write(now)
+
+    def _tick(self, t: float) -> None:
+        core = self.core
+        if self.client is not None:
+            self.client.poll(t)
+            data = self.client.take_output()
+            if data:
+                core.receive("host", data, t)
+        core.tick(t)
+        self.motors.set(core.wheels, t)
+        if self.on_tick is not None:
+            self.on_tick(t)
+        if self._tripped:
+            self._tripped = False
+            core.motor_watchdog_cleared(t)
+        self.ticks += 1
+        self._next_tick_s += self.period_s
+        if self._next_tick_s <= t:
+            self._next_tick_s = t + self.period_s
+        if core.log is not None and t >= self._next_truth_s:
+            pose = self.rig.world.pose_at_now()
+            core.log.record("truth", t, x=pose.x_m, y=pose.y_m, h=pose.heading_rad)
+            self._next_truth_s += self.truth_dt_s
+            if self._next_truth_s <= t:
+                self._next_truth_s = t + self.truth_dt_s
+        if self.client is not None:
+            data = self.client.take_output()
+            if data:
+                core.receive("host", data, t)

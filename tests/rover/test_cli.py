@@ -1,0 +1,121 @@
+"""``rover-runner``: the summary line, exit codes, one-line errors, serving a host link."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rover_tui.link.hostlink_auth import load_key_file
+from rover_tui.link.hostlink_session import HostEndpoint, TelemetryReceived
+from rover_tui.rover.cli import main
+from tests.rover.helpers import MISSIONS, ROOT
+
+SUMMARY_KEYS = {"status", "steps_done", "final_error_cm", "stop_errors_cm",
+                "cross_track_rmse_cm", "heading_errors_deg", "sim_time_s", "wall_time_s",
+                "cpu_time_s"}
+
+
+def runner(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "rover_tui.rover.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout, check=False)
+
+
+def test_a_mission_prints_the_summary_as_its_last_line(capsys: pytest.CaptureFixture[str],
+                                                       tmp_path: Path) -> None:
+    log = tmp_path / "run.jsonl"
+    code = main(["--sim", "--mission", str(MISSIONS / "l-shape.yaml"), "--seed", "4",
+                 "--log", str(log)])
+    out = capsys.readouterr().out.strip().splitlines()
+    summary = json.loads(out[-1])
+    assert code == 0 and summary["status"] == "completed"
+    assert SUMMARY_KEYS <= set(summary) and "fault" not in summary
+    assert summary["steps_done"] == 3 and len(summary["stop_errors_cm"]) == 2
+    assert len(summary["heading_errors_deg"]) == 1
+    assert summary["sim_time_s"] > 40 and summary["cpu_time_s"] > 0
+    assert main(["--replay", str(log)]) == 0
+    assert '"exact": true' in capsys.readouterr().out
+
+
+def test_a_faulted_mission_exits_1_with_the_reason(tmp_path: Path) -> None:
+    cfg = tmp_path / "unplug.yaml"
+    cfg.write_text("faults: [{device: rcm, unplug_at_s: 3}]\n")
+    p = runner("--sim", "--mission", str(MISSIONS / "straight-3m.yaml"), "--sim-config",
+               str(cfg))
+    summary = json.loads(p.stdout.strip().splitlines()[-1])
+    assert p.returncode == 1 and summary["status"] == "fault"
+    assert "position" in summary["fault"] and SUMMARY_KEYS <= set(summary)
+
+
+@pytest.mark.parametrize("args, expect", [
+    (["--sim", "--mission", "missing.yaml"], "cannot read the mission file"),
+    (["--config", "CONFIG", "--sim", "--mission", str(MISSIONS / "zigzag.yaml")],
+     "line 2, field 'ranging.pii'"),
+    (["--sim", "--mission", "BADMISSION"], "step 1"),
+    (["--sim", "--sim-config", "SIMCFG", "--mission", str(MISSIONS / "zigzag.yaml")],
+     "pii"),
+    (["--replay", "missing.jsonl"], "cannot read the log"),
+    ([], "give --config FILE"),
+    (["--sim", "--speed", "max"], "--speed max needs --mission"),
+])
+def test_bad_input_is_one_clear_line_and_exit_2(tmp_path: Path, args: list[str],
+                                                expect: str) -> None:
+    (tmp_path / "c.yaml").write_text("rover_id: 3\nranging: {pii: 99}\n")
+    (tmp_path / "m.yaml").write_text("name: m\nstart: {x_cm: 0, y_cm: 0, heading_deg: 0}\n"
+                                     "steps:\n  - forward: -5\n")
+    (tmp_path / "s.yaml").write_text("pii: 99\n")
+    subst = {"CONFIG": str(tmp_path / "c.yaml"), "BADMISSION": str(tmp_path / "m.yaml"),
+             "SIMCFG": str(tmp_path / "s.yaml")}
+    p = runner(*[subst.get(a, a) for a in args])
+    assert p.returncode == 2, p.stderr
+    assert "Traceback" not in p.stderr and expect in p.stderr, p.stderr
+    assert p.stderr.startswith("rover-runner: error: ")
+
+
+def _read_line(stream: object) -> str:
+    line = stream.readline()  # type: ignore[attr-defined]
+    assert line, "the runner exited"
+    return str(line)
+
+
+@pytest.mark.parametrize("serve", ["tcp", "pty"])
+def test_serving_a_host_link_until_sigterm(serve: str) -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--sim", "--serve",
+                             serve], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        first = _read_line(proc.stdout)
+        assert first.startswith("host link: ")
+        url = first.split(": ", 1)[1].strip()
+        key = load_key_file(ROOT / "configs/dev-link.key")
+        host = HostEndpoint(key, counter_offset=1024)
+        if serve == "tcp":
+            assert url.startswith("socket://127.0.0.1:")
+            conn = socket.create_connection(("127.0.0.1", int(url.rsplit(":", 1)[1])))
+            recv, send = (lambda: conn.recv(4096)), conn.sendall
+        else:
+            fd = os.open(url, os.O_RDWR | os.O_NOCTTY)
+            recv, send = (lambda: os.read(fd, 4096)), (lambda b: os.write(fd, b))
+        events: list[object] = []
+        t = 0.0
+        while not any(isinstance(e, TelemetryReceived) for e in events):
+            data = recv()  # blocks until the rover sends (heartbeat 1 Hz, telemetry 10 Hz)
+            assert data
+            t += 0.01
+            events += host.receive(data, t)
+            for frame in host.outgoing():
+                send(frame)
+        assert host.ready and host.last_heartbeat is not None
+        assert host.last_heartbeat.software_version.startswith("runner")
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)

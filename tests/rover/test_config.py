@@ -1,0 +1,95 @@
+"""The rover config file: the shipped examples parse, problems name file, line and field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from rover_tui.errors import ConfigError
+from rover_tui.link.hostlink_auth import load_key_file
+from rover_tui.link.xbee import FrameFamily
+from rover_tui.rover.config import (
+    DEFAULT_MOTOR_CHANNELS,
+    RoverConfig,
+    ekf_params,
+    load_config,
+    parse_config,
+)
+from rover_tui.sim.sysfs import DEFAULT_CHANNELS
+from tests.rover.helpers import ROOT
+
+CONFIGS = ROOT / "configs"
+
+
+def test_beaglebone_example_has_the_thesis_uarts() -> None:
+    c = load_config(CONFIGS / "beaglebone.yaml")
+    assert (c.rcm.url, c.rcm.baud) == ("/dev/ttyO1", 115200)
+    assert c.imu.url == "/dev/ttyO4" and c.imu.rate_hz == 100
+    assert c.xbee.url == "/dev/ttyO5" and c.xbee.mode == "transparent" and c.xbee.api_mode == 0
+    assert c.xbee.family is FrameFamily.IEEE802154_16 and c.xbee.dest_addr == 1
+    assert c.motors.driver == "sysfs" and c.motors.sysfs_root == Path("/")
+    assert c.safety.watchdog_s == 0.2 and c.ranging.pii == 5
+    assert "{boot}" in str(c.log.path)
+
+
+def test_sim_example_resolves_relative_paths_and_its_key_loads() -> None:
+    c = load_config(CONFIGS / "sim.yaml")
+    assert c.site_file is not None and c.site_file.resolve() == (ROOT / "sites/default.yaml")
+    assert c.link.key_file is not None
+    assert len(load_key_file(c.link.key_file)) == 32
+
+
+def test_motor_defaults_agree_with_the_simulators_sysfs_mirror() -> None:
+    ours = [(c.pwm_chip, c.pwm_index, c.dir_gpio) for c in DEFAULT_MOTOR_CHANNELS]
+    theirs = [(c.pwm_chip, c.pwm_index, c.dir_gpio) for c in DEFAULT_CHANNELS]
+    assert ours == theirs
+
+
+def test_every_problem_is_reported_with_line_and_field() -> None:
+    text = """\
+devices:
+  rcm: {url: /dev/ttyO1, baud: 12345}
+  imu: {url: /dev/ttyO4, rate_hz: 30}
+  xbee: {url: /dev/ttyO5, mode: api3}
+ranging: {pii: 12, polcy: strict}
+filter: {kind: kalman, params: {gate_probability: 2.0}}
+control: {left_base_pct: -5}
+safety: {on_link_lost: panic}
+motors: {motor5: {}}
+"""
+    with pytest.raises(ConfigError) as e:
+        parse_config(text, "bad.yaml")
+    got = {(i.line, i.field) for i in e.value.issues}
+    assert (2, "devices.rcm.baud") in got
+    assert (3, "devices.imu.rate_hz") in got
+    assert (4, "devices.xbee.mode") in got
+    assert (5, "ranging.pii") in got and (5, "ranging.polcy") in got
+    assert (6, "filter.kind") in got and (6, "filter.params.gate_probability") in got
+    assert (7, "control.left_base_pct") in got
+    assert (8, "safety.on_link_lost") in got
+    assert (9, "motors.motor5") in got
+    assert all(i.file == "bad.yaml" for i in e.value.issues)
+    assert "did you mean 'policy'" in str(e.value)
+
+
+def test_overrides_reach_the_nav_core() -> None:
+    c = parse_config("filter: {params: {gate_probability: 0.99}}\ncontrol: {stop_lag_s: 0.2}\n")
+    assert ekf_params(c).gate_probability == 0.99
+    assert dict(c.control) == {"stop_lag_s": 0.2}
+
+
+def test_defaults_and_budget() -> None:
+    c = RoverConfig()
+    assert c.budget_bytes_s() == pytest.approx(0.6 * 115200 / 10)
+    c2 = parse_config("link: {budget_bytes_s: 500}\n")
+    assert c2.budget_bytes_s() == 500
+
+
+def test_unreadable_and_invalid_files() -> None:
+    with pytest.raises(ConfigError, match="cannot read rover config"):
+        load_config("/nonexistent/rover.yaml")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        parse_config("devices: [unclosed\n", "x.yaml")
+    with pytest.raises(ConfigError, match="empty"):
+        parse_config("", "x.yaml")

@@ -1,0 +1,123 @@
+"""The MTi-3 conversation: Xbus bring-up with retries, the sample stream and its times."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import pytest
+
+from rover_tui.link.xbus import (
+    DeviceID,
+    Error,
+    GoToConfig,
+    GoToConfigAck,
+    GoToMeasurement,
+    GoToMeasurementAck,
+    MtData2,
+    ReqDID,
+    SetOutputConfiguration,
+    SetOutputConfigurationAck,
+    WakeUp,
+    WakeUpAck,
+    XbusDecoder,
+    XbusErrorCode,
+    Xdi,
+    encode,
+)
+from rover_tui.rover.imu_session import ImuSession, ImuState, output_configuration
+
+
+def sent(s: ImuSession) -> list[object]:
+    return list(XbusDecoder().feed(s.take_output()))
+
+
+def measuring(s: ImuSession, t: float = 0.0) -> None:
+    s.start(t)
+    s.feed(encode(WakeUp()), t + 0.05)
+    assert [type(m) for m in sent(s)] == [WakeUpAck, ReqDID]
+    s.feed(encode(DeviceID(0x03881234)), t + 0.06)
+    (cfg,) = sent(s)
+    assert isinstance(cfg, SetOutputConfiguration)
+    s.feed(encode(SetOutputConfigurationAck(cfg.entries)), t + 0.07)
+    (go,) = sent(s)
+    assert isinstance(go, GoToMeasurement)
+    s.feed(encode(GoToMeasurementAck()), t + 0.08)
+    assert s.state is ImuState.MEASURING
+
+
+def sample(k: int, yaw_deg: float = 10.0) -> bytes:
+    return encode(MtData2(packet_counter=k & 0xFFFF, sample_time_fine=1000 + 100 * k,
+                          euler_deg=(0.0, 0.0, yaw_deg), free_acc_m_s2=(0.0, 0.0, 0.0),
+                          status_word=3))
+
+
+def test_wakeup_is_answered_and_the_output_is_configured() -> None:
+    s = ImuSession(rate_hz=100)
+    measuring(s)
+    assert s.device_id == 0x03881234
+    assert [e.code for e in s.events] == ["READY"]
+    xdis = {e.xdi & 0xFFF0 for e in output_configuration(100)}
+    assert {Xdi.PACKET_COUNTER, Xdi.SAMPLE_TIME_FINE, Xdi.EULER_ANGLES,
+            Xdi.FREE_ACCELERATION, Xdi.STATUS_WORD} <= xdis
+
+
+def test_without_wakeup_it_goes_to_config_and_retries_errors() -> None:
+    s = ImuSession(wakeup_wait_s=0.6, reply_timeout_s=0.5, retries=2, retry_s=2.0)
+    s.start(0.0)
+    s.poll(0.5)
+    assert not sent(s)
+    s.poll(0.6)
+    assert isinstance(sent(s)[0], GoToConfig)
+    s.feed(sample(0), 0.62)  # still measuring: ignored
+    s.feed(encode(GoToConfigAck()), 0.63)
+    assert isinstance(sent(s)[0], ReqDID)
+    s.feed(encode(Error(XbusErrorCode.INVALID_MESSAGE)), 0.64)
+    s.poll(0.64)
+    assert isinstance(sent(s)[0], ReqDID)  # retried at once
+    s.poll(1.15)
+    assert isinstance(sent(s)[0], ReqDID)
+    s.poll(1.66)
+    assert s.state is ImuState.FAILED and s.events[-1].code == "FAILED"
+    s.poll(3.67)
+    assert s.state is ImuState.CONFIGURING
+
+
+def test_sample_times_come_from_sample_time_fine_not_the_read_time() -> None:
+    s = ImuSession(rate_hz=100, baud=115200)
+    measuring(s)
+    frame = len(sample(0)) * 10 / 115200
+    times = []
+    # samples sent every 10 ms from t = 0.1 s, read in pairs at 50 Hz ticks + jitter
+    for k in range(0, 200, 2):
+        t_read = 0.1 + 0.01 * (k + 1) + frame + (0.003 if k % 6 else 0.0)
+        got = s.feed(sample(k) + sample(k + 1), t_read)
+        times += [g.t_s for g in got]
+    assert len(times) == 200
+    steps = [b - a for a, b in itertools.pairwise(times[10:])]
+    assert max(abs(d - 0.01) for d in steps) < 1e-9  # exactly the device's 10 ms
+    true = [0.1 + 0.01 * k for k in range(200)]
+    assert max(abs(a - b) for a, b in zip(times[10:], true[10:])) < 1e-9
+    assert s.last_yaw_rad == pytest.approx(math.radians(10.0))
+    assert s.fresh(2.1, 0.25) and not s.fresh(3.0, 0.25)
+
+
+def test_packet_counter_gaps_and_silence_restart() -> None:
+    s = ImuSession(silence_restart_s=1.0)
+    measuring(s)
+    s.feed(sample(1) + sample(2) + sample(5), 0.2)
+    assert s.stats.lost_samples == 2
+    s.poll(1.1)
+    assert s.state is ImuState.MEASURING
+    s.poll(1.3)
+    assert s.state is ImuState.CONFIGURING and s.events[-1].code == "SILENT"
+
+
+def test_a_reboot_while_measuring_is_configured_again() -> None:
+    s = ImuSession()
+    measuring(s)
+    s.feed(encode(WakeUp()), 5.0)
+    assert [type(m) for m in sent(s)] == [WakeUpAck, ReqDID]
+    assert s.events[-1].code == "BOOT" and s.state is ImuState.CONFIGURING
+    s.port_lost(6.0, "gone")
+    assert s.state is ImuState.OFFLINE and s.events[-1].code == "LOST"

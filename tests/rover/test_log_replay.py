@@ -1,0 +1,115 @@
+"""The run log survives a crash as a valid prefix, and a replay reproduces the estimates."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rover_tui.rover.replay import replay
+from rover_tui.rover.runlog import LogError, RunLog, read_log
+from tests.rover.helpers import MISSIONS, ROOT, run_mission
+
+
+@pytest.fixture(scope="module")
+def square_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("log") / "square.jsonl"
+    _run, s = run_mission("square-1m", 3, log_path=path)
+    assert s["status"] == "completed"
+    return path
+
+
+def test_the_log_holds_every_kind_of_record(square_log: Path) -> None:
+    log = read_log(square_log)
+    assert not log.torn_tail and log.header is not None
+    kinds = {r["k"] for r in log.records}
+    assert {"hdr", "rng", "imu", "tick", "op", "plan", "ev", "truth", "end"} <= kinds
+    rng = next(log.of_kind("rng"))
+    assert len(rng["raw"]) == 20 and {"ok", "r", "s", "why", "pred", "inn", "v"} <= set(rng)
+    ticks = list(log.of_kind("tick"))
+    imu = list(log.of_kind("imu"))
+    duration = ticks[-1]["t"] - ticks[0]["t"]
+    assert len(ticks) / duration == pytest.approx(50, rel=0.02)
+    assert len(imu) / duration == pytest.approx(100, rel=0.02)
+    assert log.records[-1]["k"] == "end"
+
+
+def test_replay_reproduces_the_logged_estimates_exactly(square_log: Path) -> None:
+    rep = replay(square_log)
+    assert rep.exact, rep.as_dict()
+    assert rep.ticks > 4000 and rep.ranges > 5000 and rep.final_state == "COMPLETED"
+    assert rep.replay_truth_rmse_m is not None and rep.replay_truth_rmse_m < 0.02
+    assert rep.replay_truth_rmse_m == pytest.approx(rep.logged_truth_rmse_m, abs=1e-5)  # rounding
+
+
+def test_replay_notices_a_changed_navigation_core(square_log: Path, tmp_path: Path) -> None:
+    lines = square_log.read_text().splitlines()
+    hdr = json.loads(lines[0])
+    hdr["nav"]["filter_params"] = [["gate_probability", 0.99]]
+    changed = tmp_path / "changed.jsonl"
+    changed.write_text("\n".join([json.dumps(hdr), *lines[1:]]) + "\n")
+    rep = replay(changed)
+    assert not rep.exact and rep.estimate_mismatches > 0
+    assert rep.first_mismatch_t_s is not None
+
+
+@pytest.mark.parametrize("fraction", [0.13, 0.5, 0.91])
+def test_a_log_cut_anywhere_is_a_valid_prefix_that_replays(square_log: Path, tmp_path: Path,
+                                                           fraction: float) -> None:
+    data = square_log.read_bytes()
+    cut = tmp_path / "cut.jsonl"
+    cut.write_bytes(data[: int(len(data) * fraction) + 7])  # mid-line, as a crash leaves it
+    log = read_log(cut)
+    assert log.torn_tail and log.records[0]["k"] == "hdr"
+    rep = replay(cut)
+    assert rep.exact and rep.torn_tail
+    # Appending to a torn log (a restart) first drops the torn line.
+    again = RunLog(cut)
+    again.record("hdr", 0.0, v=1)
+    again.close()
+    assert not read_log(cut).torn_tail
+
+
+def test_a_bad_line_in_the_middle_is_corruption(tmp_path: Path) -> None:
+    p = tmp_path / "bad.jsonl"
+    p.write_text('{"k":"hdr","t":0}\nnot json\n{"k":"end","t":1}\n')
+    with pytest.raises(LogError, match="line 2"):
+        read_log(p)
+    with pytest.raises(LogError, match="no header"):
+        p.write_text('{"k":"tick","t":0}\n')
+        replay(p)
+
+
+def test_killing_the_runner_mid_run_leaves_a_replayable_prefix(tmp_path: Path) -> None:
+    # The runner logs into a FIFO; what has come through when it is SIGKILLed (plus what
+    # the pipe still holds) is exactly what a file would hold after the crash: the lines
+    # it flushed. No clock involved: the test blocks on the pipe.
+    fifo = tmp_path / "killed.fifo"
+    os.mkfifo(fifo)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rover_tui.rover.cli", "--sim", "--mission",
+         str(MISSIONS / "square-1m.yaml"), "--log", str(fifo)],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    got = bytearray()
+    try:
+        with open(fifo, "rb", buffering=0) as pipe:
+            while len(got) < 400_000:
+                chunk = pipe.read(65536)
+                assert chunk, proc.stderr.read() if proc.stderr else "runner exited"
+                got += chunk
+            os.kill(proc.pid, signal.SIGKILL)
+            while chunk := pipe.read(65536):
+                got += chunk
+    finally:
+        proc.wait(30)
+    assert proc.returncode == -signal.SIGKILL
+    log = tmp_path / "killed.jsonl"
+    log.write_bytes(bytes(got))
+    rep = replay(log)
+    assert rep.exact and rep.ticks > 100
+    assert read_log(log).records[-1]["k"] != "end"  # it really died mid-run

@@ -1,0 +1,101 @@
+"""``RealtimeLoop`` (the hardware loop), driven on the simulator's virtual clock.
+
+The loop's clock and its wait are injected: waiting advances the simulated rig instead of
+the wall clock, and the device ports are the rig's (no descriptor, so the loop polls them
+as it would ``loop://``). So the very loop that runs on the BeagleBone flies a mission.
+"""
+
+from __future__ import annotations
+
+from rover_tui.link.transport import PolledLink
+from rover_tui.nav.mission import encode_plan
+from rover_tui.nav.site import DEFAULT_SITE
+from rover_tui.nav.types import OperatorCommand, RunState
+from rover_tui.rover.config import RoverConfig
+from rover_tui.rover.core import RoverCore
+from rover_tui.rover.motors import SimDriver
+from rover_tui.rover.realtime import RealtimeLoop
+from rover_tui.rover.selfhost import MissionClient
+from rover_tui.sim.config import Fault, SimConfig
+from rover_tui.sim.rig import SimRig
+from tests.rover.helpers import KEY, mission
+
+
+class ClientPort:
+    """The in-process operator as the loop's host port (no descriptor: polled)."""
+
+    def __init__(self, client: MissionClient, rig: SimRig) -> None:
+        self.client, self.rig = client, rig
+
+    def fileno(self) -> None:
+        return None
+
+    def service(self) -> None:
+        return
+
+    def read_available(self) -> bytes:
+        self.client.poll(self.rig.now_s)
+        return self.client.take_output()
+
+    def write(self, data: bytes) -> bool:
+        self.client.receive(data, self.rig.now_s)
+        return True
+
+
+def build(name: str, sim: SimConfig | None = None
+          ) -> tuple[RealtimeLoop, MissionClient, SimRig, RoverCore]:
+    m = mission(name)
+    rig = SimRig(sim or SimConfig(seed=8), DEFAULT_SITE, m.start)
+    clock = lambda: rig.now_s
+    core = RoverCore(RoverConfig(), DEFAULT_SITE, KEY, boot_id=9, start_s=0.0)
+    client = MissionClient(KEY, encode_plan(m))
+    ports = {name: PolledLink(f"sim://{name}", RealtimeLoop.link_callback(core, name, clock),
+                              opener=rig.open_port) for name in ("rcm", "imu")}
+    ports["host"] = ClientPort(client, rig)  # type: ignore[assignment]
+    loop = RealtimeLoop(core, ports, SimDriver(rig.motors), clock=clock,
+                        sleep_fn=lambda dt: rig.advance_to(rig.now_s + dt),
+                        select_fn=lambda *a: ([], [], []))
+    return loop, client, rig, core
+
+
+def test_the_realtime_loop_flies_a_mission() -> None:
+    loop, client, rig, core = build("straight-3m")
+    loop.run(until=lambda: client.finished or rig.now_s > 120.0)
+    assert client.status == "completed", client.log
+    assert 45 <= loop.ticks / rig.now_s <= 51  # the 50 Hz control grid
+    assert loop.late_ticks == 0
+    assert core.closed and rig.motors.last_command.is_stop  # run() always stops the motors
+    assert core.rcm.stats.lost_replies == 0 and core.imu.stats.lost_samples == 0
+
+
+def test_an_estop_takes_effect_within_one_control_cycle() -> None:
+    loop, client, rig, core = build("straight-3m")
+    state: dict[str, float] = {}
+
+    def until() -> bool:
+        if "sent" not in state and core.nav.state is RunState.RUNNING and rig.now_s > 5.0:
+            client.command(OperatorCommand.ESTOP, rig.now_s)
+            state["sent"] = rig.now_s
+        if "sent" in state and rig.motors.last_command.is_stop and "off" not in state:
+            state["off"] = rig.now_s
+        return "off" in state and rig.now_s > state["off"] + 0.5
+
+    loop.run(until=until)
+    assert state["off"] - state["sent"] <= 0.02 + 1e-9
+    assert core.nav.state is RunState.ESTOPPED
+
+
+def test_an_unplugged_device_is_reopened_without_busy_polling() -> None:
+    sim = SimConfig(seed=8, faults=(Fault("rcm", unplug_at_s=3.0, replug_at_s=6.0),))
+    loop, client, rig, core = build("straight-3m", sim)
+    ranging_again: list[float] = []
+
+    def until() -> bool:
+        if rig.now_s > 6.0 and core.rcm.state.value == "ranging" and not ranging_again:
+            ranging_again.append(rig.now_s)
+        return rig.now_s > 12.0
+
+    loop.run(until=until)
+    assert client.status == "fault"  # position lost while the RCM was out
+    assert ranging_again and ranging_again[0] < 8.0  # re-opened and brought up again
+    assert loop.wakeups / rig.now_s < 400  # ticks, RCM reads and 5 ms polls of the host

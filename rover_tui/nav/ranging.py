@@ -275,14 +275,17 @@ POLICIES: dict[str, RangePolicy] = {
     # constant-velocity model we do not control, so its errors are correlated in time and
     # would be counted twice, and it lags in turns. Gate at 150 mm (6.5 sigma of the
     # datasheet precision: a PRM error estimate that large means a degraded pulse). NLOS
-    # is inflated (x4 variance, i.e. 2 sigma), not rejected: in a furnished room NLOS is
-    # common, a biased range with an honest sigma is better than none, and the solver's
-    # chi-square test catches the rest. Saturation rejects CRE only.
+    # is rejected: an NLOS range is biased *positive* by the detour (tens of cm), and a
+    # bias is not noise, so inflating its variance still drags the estimate. Measured in
+    # the simulator (square-1m, a 300 mm NLOS episode on one anchor): inflating x4 gave a
+    # 10.7 cm stop error and a 13 deg turn error, rejecting < 1 cm, because the EKF rides
+    # out a missing anchor on the other ranges, the IMU and its motion model. Low SNR is
+    # inflated (x2 variance). Saturation rejects CRE only.
     "default": RangePolicy(
         name="default",
         source=RangeSource.PRM,
         max_err_mm=150.0,
-        nlos=FlagAction("inflate", 4.0),
+        nlos=REJECT,
         saturation=REJECT,
         snr_low=FlagAction("inflate", 2.0),
     ),

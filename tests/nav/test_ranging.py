@@ -197,7 +197,9 @@ def test_default_policy() -> None:
     pol = POLICIES["default"]
     assert pol.source is RangeSource.PRM and pol.averaging_n == 0
     a = assess(Reading(resp_led_flags=LED_NLOS), pol)
-    assert a.accepted and a.sigma_m == pytest.approx(0.046)
+    assert not a.accepted and "nlos" in a.flags
+    low_snr = assess(Reading(resp_led_flags=LED_SNR_LOW), pol)
+    assert low_snr.accepted and low_snr.sigma_m == pytest.approx(0.023 * 2**0.5)
     assert not assess(Reading(prm_err_mm=200), pol).accepted
 
 

@@ -17,26 +17,28 @@ class ClockError(RoverError, ValueError):
 
 
 class VirtualClock:
-    """Seconds on the simulation's time line; ``advance_to`` never goes backwards."""
+    """Seconds on the simulation's time line; ``advance_to`` never goes backwards.
 
-    __slots__ = ("_now_s",)
+    ``now_s`` is a plain attribute (read ~2000 times per simulated second, where a property
+    call is measurable): read it freely, move it only with ``advance_to``.
+    """
+
+    __slots__ = ("now_s",)
 
     def __init__(self, start_s: float = 0.0) -> None:
         if not math.isfinite(start_s):
             raise ClockError(f"start_s must be finite; got {start_s!r}")
-        self._now_s = float(start_s)
-
-    @property
-    def now_s(self) -> float:
-        return self._now_s
+        self.now_s = float(start_s)
 
     def advance_to(self, t_s: float) -> None:
         """Move to ``t_s``; equal times are a no-op, earlier or non-finite ones raise."""
-        if not math.isfinite(t_s):
+        if not t_s >= self.now_s:  # also catches NaN
+            if not math.isfinite(t_s):
+                raise ClockError(f"cannot advance to a non-finite time {t_s!r}")
+            raise ClockError(f"clock cannot go backwards: now {self.now_s!r} s, asked {t_s!r} s")
+        if t_s == math.inf:
             raise ClockError(f"cannot advance to a non-finite time {t_s!r}")
-        if t_s < self._now_s:
-            raise ClockError(f"clock cannot go backwards: now {self._now_s!r} s, asked {t_s!r} s")
-        self._now_s = float(t_s)
+        self.now_s = float(t_s)
 
     def __repr__(self) -> str:
-        return f"VirtualClock(now_s={self._now_s!r})"
+        return f"VirtualClock(now_s={self.now_s!r})"

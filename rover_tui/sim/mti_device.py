@@ -122,6 +122,7 @@ class SimMti(UartDevice):
         self._counter = 0
         self._overflowing = False
         super().__init__("imu", config.imu_baud, power_on_s)
+        self._dispatch[_EV_TICK] = self._tick
 
     @property
     def output(self) -> tuple[OutputItem, ...]:
@@ -158,45 +159,45 @@ class SimMti(UartDevice):
 
     # ------------------------------------------------------------------ events
     def _predict(self, t_s: float, kind: int, payload: object) -> float | None:
+        if kind == _EV_TICK:
+            return self._tx.end_of_frame_s(self._plan.frame_bytes(payload),  # type: ignore[arg-type]
+                                           t_s + SAMPLE_LATENCY_S)
         if kind == _EV_BOOT:
             return self._tx.end_of_frame_s(_WAKEUP_FRAME_BYTES, t_s)
-        if kind == _EV_TICK:
-            assert isinstance(payload, int)
-            return self._tx.end_of_frame_s(self._plan.frame_bytes(payload), t_s + SAMPLE_LATENCY_S)
         return t_s  # the wake-up deadline emits nothing itself; measurement starts then
 
     def _handle(self, t_s: float, kind: int, payload: object) -> None:
-        if kind == _EV_BOOT:
+        if kind == _EV_TICK:
+            self._tick(t_s, payload)  # type: ignore[arg-type]
+        elif kind == _EV_BOOT:
             end = self._send(encode(WakeUp()), t_s)
             self.state = MtiState.WAKEUP
             self._schedule(end + WAKEUP_WINDOW_S, _EV_DEADLINE)
-        elif kind == _EV_DEADLINE:
-            if self.state is MtiState.WAKEUP:
-                self._enter_measurement(t_s)
-        elif kind == _EV_TICK and self.state is MtiState.MEASUREMENT:
-            assert isinstance(payload, int)
-            self._tick(t_s, payload)
+        elif kind == _EV_DEADLINE and self.state is MtiState.WAKEUP:
+            self._enter_measurement(t_s)
 
     def _tick(self, t_s: float, tick: int) -> None:
-        plan = self._plan
-        due = plan.due(tick)
+        if self.state is not MtiState.MEASUREMENT:
+            return
+        due, layout, _, step = self._plan.slot(tick)
         if due:
             ready = t_s + SAMPLE_LATENCY_S
-            if self._tx.backlog_bytes(ready) > TX_BUFFER_BYTES:
+            tx = self._tx
+            if tx.backlog_bytes(ready) > TX_BUFFER_BYTES:
                 self.stats.dropped_overflow += 1
                 if not self._overflowing:
                     self._overflowing = True
                     self._error(XbusErrorCode.DATA_OVERFLOW, 0xFF, t_s)
             else:
                 self._overflowing = False
-                truth = self._world.truth_at(t_s)
-                msg = self._sampler.sample(truth, t_s - self._epoch_s, due, plan.layout(tick),
-                                           self._counter, tick * 100)
-                self._counter = (self._counter + 1) & 0xFFFF
+                counter = self._counter
+                msg = self._sampler.sample(self._world.truth_at(t_s), t_s - self._epoch_s, due,
+                                           layout, counter, tick * 100)
+                self._counter = (counter + 1) & 0xFFFF
                 self.stats.frames += 1
                 self._send(encode(msg), ready)
-        nxt = plan.next_tick(tick)
-        if nxt is not None:
+        if step is not None:
+            nxt = tick + step
             self._schedule(self._epoch_s + nxt * TICK_S, _EV_TICK, nxt)
 
     # ------------------------------------------------------------------ requests

@@ -60,6 +60,10 @@ _TEMP, _FREE, _ROT, _DQ = (int(Xdi.TEMPERATURE), int(Xdi.FREE_ACCELERATION),
                            int(Xdi.RATE_OF_TURN), int(Xdi.DELTA_Q))
 _QUAT, _EULER, _MAG, _ACC = (int(Xdi.QUATERNION), int(Xdi.EULER_ANGLES),
                              int(Xdi.MAGNETIC_FIELD), int(Xdi.ACCELERATION))
+# ImuSampler's per-item operations; every other item depends on the orientation.
+_OP_PC, _OP_STF, _OP_ORIENTATION, _OP_FREE, _OP_SW, _OP_SB, _OP_TEMP, _OP_ROT, _OP_DQ = range(9)
+_OPS = {_PC: _OP_PC, _STF: _OP_STF, _FREE: _OP_FREE, _SW: _OP_SW, _SB: _OP_SB, _TEMP: _OP_TEMP,
+        _ROT: _OP_ROT, _DQ: _OP_DQ}
 _RATES = tuple(r for r in range(IMU_MAX_RATE_HZ, 0, -1) if IMU_MAX_RATE_HZ % r == 0)
 _H = math.sqrt(0.5)
 Quat = tuple[float, float, float, float]
@@ -151,7 +155,7 @@ class OutputPlan:
     its cycle (the LCM of the item periods, a divisor of 100 ticks): the device asks these
     at every tick and every ``next_event_s``."""
 
-    __slots__ = ("_bytes", "_cycle", "_due", "_layouts", "_steps", "items")
+    __slots__ = ("_bytes", "_cycle", "_due", "_layouts", "_slots", "_steps", "items")
 
     def __init__(self, items: tuple[OutputItem, ...]) -> None:
         self.items = items
@@ -165,6 +169,7 @@ class OutputPlan:
             step = next_tick(items, k)
             steps.append(None if step is None else step - k)
         self._steps = tuple(steps)
+        self._slots = tuple(zip(self._due, self._layouts, self._bytes, self._steps))
 
     def due(self, tick: int) -> tuple[OutputItem, ...]:
         return self._due[tick % self._cycle]
@@ -178,6 +183,10 @@ class OutputPlan:
     def next_tick(self, after: int) -> int | None:
         step = self._steps[after % self._cycle]
         return None if step is None else after + step
+
+    def slot(self, tick: int) -> tuple[tuple[OutputItem, ...], tuple[int, ...], int, int | None]:
+        """``(due, layout, frame_bytes, next_tick - tick)`` of ``tick`` in one look-up."""
+        return self._slots[tick % self._cycle]
 
 
 # ---------------------------------------------------------------------- orientation maths
@@ -249,6 +258,7 @@ class ImuSampler:
         self._gyro = bank.stream("imu.gyro")
         self._acc = bank.stream("imu.acc")
         self._other = bank.stream("imu.mag_temperature")
+        self._recipes: dict[int, tuple[tuple[OutputItem, ...], tuple[tuple[int, OutputItem], ...]]] = {}
 
     def yaw_true_deg(self, truth: TruthState, since_power_up_s: float) -> float:
         """The noise-free IMU yaw (ENU), unwrapped."""
@@ -258,44 +268,65 @@ class ImuSampler:
     def sample(self, truth: TruthState, since_power_up_s: float, due: tuple[OutputItem, ...],
                layout: tuple[int, ...], packet_counter: int, sample_time_fine: int) -> MtData2:
         values: dict[str, object] = {}
-        yaw_deg = self.yaw_true_deg(truth, since_power_up_s)
+        heading_deg = math.degrees(truth.heading_rad)
+        yaw_deg = heading_deg - self._offset_deg + self._drift_deg_s * since_power_up_s  # true
         q: Quat | None = None
-        euler_deg: Vec3 = (0.0, 0.0, 0.0)
-        delta = math.radians(yaw_deg - math.degrees(truth.heading_rad))  # site -> L
-        for item in due:
-            base = item.base
-            if base == _PC:
+        euler_deg: Vec3 | None = None
+        roll = pitch = noisy_yaw = 0.0
+        delta = math.radians(yaw_deg - heading_deg)  # site -> L
+        memo = self._recipes.get(id(due))
+        recipe = memo[1] if memo is not None and memo[0] is due else self._recipe(due)
+        for op, item in recipe:
+            # ops in the order of the items (the draws' order); the commonest first
+            if op == _OP_PC:
                 values["packet_counter"] = packet_counter & 0xFFFF
-            elif base == _STF:
+            elif op == _OP_STF:
                 values["sample_time_fine"] = sample_time_fine & 0xFFFF_FFFF
-            elif base == _SW:
-                values["status_word"] = STATUS_OK
-            elif base == _SB:
-                values["status_byte"] = STATUS_OK
-            elif base == _TEMP:
-                values["temperature_c"] = 35.0 + 0.1 * self._other.normal()
-            elif base == _FREE:
+            elif op == _OP_ORIENTATION:  # quaternion, Euler, acc, delta v, mag
+                if euler_deg is None:  # one noisy orientation per sample
+                    roll = self._rp_sigma * self._tilt.normal()
+                    pitch = self._rp_sigma * self._tilt.normal()
+                    noisy_yaw = math.fmod(yaw_deg + self._yaw_sigma * self._yaw.normal()
+                                          + 180.0, 360.0)  # _wrap_deg, inline
+                    noisy_yaw = (noisy_yaw + 360.0 if noisy_yaw <= 0.0 else noisy_yaw) - 180.0
+                    euler_deg = (math.degrees(roll), math.degrees(pitch), noisy_yaw)
+                if item.xdi == _EULER:  # ENU Euler (the runner's stream) needs no quaternion
+                    values["euler_deg"] = euler_deg
+                else:
+                    if q is None:
+                        q = quat_from_euler(roll, pitch, math.radians(noisy_yaw))
+                    self._orientation_item(item, q, euler_deg, truth, delta, values)
+            elif op == _OP_FREE:
                 c, s = math.cos(delta), math.sin(delta)
                 ax, ay, n = truth.ax_m_s2, truth.ay_m_s2, self._acc_sigma
-                values["free_acc_m_s2"] = (c * ax - s * ay + n * self._acc.normal(),
-                                           s * ax + c * ay + n * self._acc.normal(),
-                                           n * self._acc.normal())
-            elif base == _ROT:
+                normal = self._acc.normal
+                values["free_acc_m_s2"] = (c * ax - s * ay + n * normal(),
+                                           s * ax + c * ay + n * normal(),
+                                           n * normal())
+            elif op == _OP_SW:
+                values["status_word"] = STATUS_OK
+            elif op == _OP_SB:
+                values["status_byte"] = STATUS_OK
+            elif op == _OP_TEMP:
+                values["temperature_c"] = 35.0 + 0.1 * self._other.normal()
+            elif op == _OP_ROT:
                 g = self._gyro_sigma
                 values["rate_of_turn_rad_s"] = (g * self._gyro.normal(), g * self._gyro.normal(),
                                                 truth.yaw_rate_rad_s + g * self._gyro.normal())
-            elif base == _DQ:
+            else:  # _OP_DQ
                 half = 0.5 * item.period_ticks * TICK_S * truth.yaw_rate_rad_s
                 values["delta_q"] = (math.cos(half), 0.0, 0.0, math.sin(half))
-            else:  # orientation-dependent: quaternion, Euler, acc, delta v, mag
-                if q is None:
-                    roll = self._rp_sigma * self._tilt.normal()
-                    pitch = self._rp_sigma * self._tilt.normal()
-                    noisy_yaw = _wrap_deg(yaw_deg + self._yaw_sigma * self._yaw.normal())
-                    euler_deg = (math.degrees(roll), math.degrees(pitch), noisy_yaw)
-                    q = quat_from_euler(roll, pitch, math.radians(noisy_yaw))
-                self._orientation_item(item, q, euler_deg, truth, delta, values)
         return MtData2(**values, layout=layout)  # type: ignore[arg-type]
+
+    def _recipe(self, due: tuple[OutputItem, ...]) -> tuple[tuple[int, OutputItem], ...]:
+        """(op, item) for each item of ``due``: the per-item dispatch, worked out once per
+        frame kind (an output plan has at most a few; memoized by the tuple's identity, and
+        the memo keeps the tuple alive so that the identity stays its own)."""
+        recipe = tuple((_OPS.get(item.base, _OP_ORIENTATION), item) for item in due)
+        if len(self._recipes) >= 256:
+            self._recipes.clear()
+        self._recipes[id(due)] = (due, recipe)
+        return recipe
 
     def _orientation_item(self, item: OutputItem, q: Quat, euler_deg: Vec3, truth: TruthState,
                           delta: float, values: dict[str, object]) -> None:

@@ -6,44 +6,42 @@ Each source is seeded from the run's ``seed`` and a fixed hash of its name (CRC-
 the same seed always gives the same numbers, whatever else is configured.
 
 Draws are taken from blocks of ``BLOCK`` values generated at once: a scalar numpy draw
-costs ~0.6 us, a list pop ~0.05 us, and the simulator makes a few thousand per simulated
-second. The values are the same as drawing one at a time from a block-generated stream.
+costs ~0.6 us, and the simulator makes a thousand or more per simulated second. Each
+stream's ``normal`` / ``uniform`` is the ``__next__`` of an iterator over the blocks, so a
+draw is one C call (no Python frame). The values are those of drawing one at a time from
+the block-generated stream, in order.
 """
 
 from __future__ import annotations
 
+import itertools
 import zlib
+from collections.abc import Callable, Iterator
 
 import numpy as np
+from numpy.typing import NDArray
 
 BLOCK = 512
+
+
+def _draws(block: Callable[[int], NDArray[np.float64]]) -> Iterator[float]:
+    """One stream of draws: block after block, each generated only when reached."""
+    return itertools.chain.from_iterable(block(BLOCK).tolist() for _ in itertools.count())
 
 
 class NoiseStream:
     """Standard normal and uniform [0, 1) draws from one seeded generator."""
 
-    __slots__ = ("_gen", "_normals", "_uniforms", "name")
+    __slots__ = ("_gen", "name", "normal", "uniform")
 
     def __init__(self, seed: int, name: str) -> None:
         self.name = name
         seq = np.random.SeedSequence(entropy=seed, spawn_key=(zlib.crc32(name.encode()),))
         self._gen = np.random.Generator(np.random.PCG64(seq))
-        self._normals: list[float] = []
-        self._uniforms: list[float] = []
-
-    def normal(self) -> float:
+        self.normal: Callable[[], float] = _draws(self._gen.standard_normal).__next__
         """One N(0, 1) draw."""
-        if not self._normals:
-            self._normals = self._gen.standard_normal(BLOCK).tolist()
-            self._normals.reverse()  # pop() from the end keeps the generated order
-        return self._normals.pop()
-
-    def uniform(self) -> float:
+        self.uniform: Callable[[], float] = _draws(self._gen.random).__next__
         """One U[0, 1) draw."""
-        if not self._uniforms:
-            self._uniforms = self._gen.random(BLOCK).tolist()
-            self._uniforms.reverse()
-        return self._uniforms.pop()
 
 
 class NoiseBank:

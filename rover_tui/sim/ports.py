@@ -38,9 +38,13 @@ class SimPort:
         self.write_timeout: float | None = None
         self.buffer_bytes = buffer_bytes
         self.overrun_bytes = 0
-        self._buf = bytearray()
+        # The host buffer: chunks as the device sent them (usually one frame, handed over
+        # without a copy) and their total size.
+        self._chunks: list[bytes] = []
+        self._held = 0
         self._open = True
         self._plugged = True
+        self.live = True  # plugged and open: the rig's per-step check, kept by the methods below
 
     # ------------------------------------------------------------------ pyserial surface
     @property
@@ -55,14 +59,15 @@ class SimPort:
     def in_waiting(self) -> int:
         self._check("read")
         self.pump()
-        return len(self._buf)
+        return self._held
 
     def fileno(self) -> None:
         """No descriptor: an in-process port cannot be select()ed (like ``loop://``)."""
         return
 
     def write(self, data: bytes | bytearray | memoryview) -> int:
-        self._check("write")
+        if not self.live:
+            self._check("write")
         raw = bytes(data)
         self.device.receive(raw, self.clock.now_s)
         return len(raw)
@@ -71,28 +76,37 @@ class SimPort:
         """Up to ``size`` bytes available now; never waits (the clock is virtual)."""
         self._check("read")
         self.pump()
-        out = bytes(self._buf[:size])
-        del self._buf[:size]
+        data = b"".join(self._chunks)
+        out, rest = data[:size], data[size:]
+        self._chunks = [rest] if rest else []
+        self._held = len(rest)
         return out
 
     def read_available(self) -> bytes:
         """Everything the device has sent up to the clock's now."""
-        if not (self._plugged and self._open):
+        if not self.live:
             self._check("read")
-        data = self.device.poll(self.clock.now_s)
-        if not self._buf:  # the usual case: hand the device's bytes straight over
+        chunks = self._chunks
+        if not chunks:  # the usual case: hand the device's bytes straight over
+            now = self.clock.now_s
+            if now < self.device.quiet_until_s:
+                return b""
+            data = self.device.poll(now)
             if len(data) > self.buffer_bytes:
                 self.overrun_bytes += len(data) - self.buffer_bytes
                 return data[: self.buffer_bytes]
             return data
-        self._append(data)
-        out = bytes(self._buf)
-        self._buf.clear()
+        now = self.clock.now_s
+        if now >= self.device.quiet_until_s:
+            self._append(self.device.poll(now))
+        out = chunks[0] if len(chunks) == 1 else b"".join(chunks)
+        chunks.clear()
+        self._held = 0
         return out
 
     def close(self) -> None:
-        self._open = False
-        self._buf.clear()
+        self._open = self.live = False
+        self._drop()
 
     def open(self) -> None:
         if not self._plugged:
@@ -100,12 +114,13 @@ class SimPort:
                 f"[Errno 2] could not open port {self.port}: No such file or directory"
             )
         self._open = True
-        self._buf.clear()
+        self.live = True
+        self._drop()
 
     def reset_input_buffer(self) -> None:
         self._check("read")
         self.pump()
-        self._buf.clear()
+        self._drop()
 
     # ------------------------------------------------------------------ simulation side
     def pump(self) -> None:
@@ -114,22 +129,34 @@ class SimPort:
             return
         data = self.device.poll(self.clock.now_s)
         if data and self._open:
-            self._append(data)
+            held = self._held + len(data)
+            if held <= self.buffer_bytes:
+                self._chunks.append(data)
+                self._held = held
+            else:
+                self._append(data)
 
     def _append(self, data: bytes) -> None:
-        room = self.buffer_bytes - len(self._buf)
+        room = self.buffer_bytes - self._held
         if len(data) > room:
             self.overrun_bytes += len(data) - max(room, 0)
             data = data[: max(room, 0)]
-        self._buf += data
+        if data:
+            self._chunks.append(data)
+            self._held += len(data)
+
+    def _drop(self) -> None:
+        self._chunks.clear()
+        self._held = 0
 
     def unplug(self) -> None:
-        self._plugged = False
-        self._buf.clear()
+        self._plugged = self.live = False
+        self._drop()
         self.device.power_off(self.clock.now_s)
 
     def replug(self) -> None:
         self._plugged = True
+        self.live = self._open
         self.device.power_on(self.clock.now_s)
 
     def _check(self, what: str) -> None:

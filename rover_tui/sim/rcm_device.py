@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 from rover_tui.link.framing import BadFrame
 from rover_tui.link.rcm import (
@@ -80,6 +81,7 @@ _STATUS_OK, _STATUS_FAILURE, _STATUS_UNSUPPORTED = 0, 1, 3
 _STATUS_WRONG_SIZE, _STATUS_UNRECOGNIZED = 5, 8
 _MEASURED = 1 | 2 | 4  # PRM, CRE and FRE valid
 _EV_BOOT, _EV_DONE = 1, 2
+_new_tuple = tuple.__new__  # NamedTuple construction without its Python-level __new__
 # Confirm class of each request type, for status replies to a bad_payload request.
 _CONFIRM_OF: dict[int, type] = {
     MsgType.SET_CONFIG_REQUEST: SetConfigConfirm,
@@ -101,8 +103,7 @@ class RcmStats:
     dropped_frames: int = 0  # bad CRC / truncated, or written while booting
 
 
-@dataclass(frozen=True, slots=True)
-class _Conversation:
+class _Conversation(NamedTuple):  # a NamedTuple: made for every range request
     msg_id: int
     responder_id: int
     antenna_mode: int
@@ -138,6 +139,7 @@ class SimRcm(UartDevice):
         self._ready = False
         self._ranges_done = 0
         super().__init__("rcm", config.rcm_baud, power_on_s)
+        self._dispatch[_EV_DONE] = self._finish
 
     @property
     def ready(self) -> bool:
@@ -169,12 +171,11 @@ class SimRcm(UartDevice):
         return self._tx.end_of_frame_s(n, t_s)
 
     def _handle(self, t_s: float, kind: int, payload: object) -> None:
-        if kind == _EV_BOOT:
+        if kind == _EV_DONE:
+            self._finish(t_s, payload)  # type: ignore[arg-type]
+        else:  # _EV_BOOT
             self._ready = True
             self._send(encode(ReadyInfo(msg_id=0)), t_s)
-        else:
-            assert isinstance(payload, _Conversation)
-            self._finish(t_s, payload)
 
     def _on_bytes(self, t_s: float, data: bytes) -> None:
         if not self._ready:
@@ -259,27 +260,29 @@ class SimRcm(UartDevice):
                 antenna_mode ^= self._ranges_done & 1
         self._busy_until = t + duration
         self._schedule(t + duration, _EV_DONE,
-                       _Conversation(msg_id, responder, antenna_mode, answered, duration))
+                       _new_tuple(_Conversation, (msg_id, responder, antenna_mode, answered,
+                                                  duration)))
 
     def _finish(self, t: float, c: _Conversation) -> None:
         self._ranges_done += 1
-        stopwatch = int(c.duration_s * 1000.0 + 0.5)
-        antenna = (c.antenna_mode & 0x0F) | ((c.antenna_mode & 0x0F) << 4)
-        ts = self._timestamp_ms(t)
-        if c.answered:
+        msg_id, responder, antenna_mode, answered, duration_s = c
+        stopwatch = int(duration_s * 1000.0 + 0.5)
+        antenna = (antenna_mode & 0x0F) | ((antenna_mode & 0x0F) << 4)
+        ts = int((t - (self.power_on_s or 0.0)) * 1000.0) & 0xFFFF_FFFF  # _timestamp_ms
+        if answered:
             x_m, y_m = self._world.position_at(t)
-            r_m = self._model.true_range_m(c.responder_id, x_m, y_m)
-            if self._model.in_reach(r_m, self.radio_config.pii):
-                m = self._model.measure(c.responder_id, r_m, t, self.radio_config.tx_gain)
+            cfg = self.radio_config
+            reading = self._model.measure_from(responder, x_m, y_m, t, cfg.pii, cfg.tx_gain)
+            if reading is not None:
+                (prm, cre, fre, prm_err, cre_err, fre_err, frv, frv_err, led, noise, vpeak,
+                 tof) = reading
                 self.stats.ranges += 1
                 self._send(encode(RangeInfo(
-                    c.msg_id, c.responder_id, 0, antenna, stopwatch, m.prm_mm, m.cre_mm,
-                    m.fre_mm, m.prm_err_mm, m.cre_err_mm, m.fre_err_mm, m.frv_mm_s,
-                    m.frv_err_mm_s, _MEASURED, m.led_flags, m.led_flags, m.noise, m.vpeak,
-                    m.coarse_tof_bins, ts)), t)
+                    msg_id, responder, 0, antenna, stopwatch, prm, cre, fre, prm_err, cre_err,
+                    fre_err, frv, frv_err, _MEASURED, led, led, noise, vpeak, tof, ts)), t)
                 return
         self.stats.timeouts += 1
-        self._send(encode(RangeInfo(c.msg_id, c.responder_id, 1, antenna, stopwatch, 0, 0, 0,
+        self._send(encode(RangeInfo(msg_id, responder, 1, antenna, stopwatch, 0, 0, 0,
                                     0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, ts)), t)
 
     def _status_info(self, msg_id: int) -> GetStatusInfoConfirm:

@@ -88,6 +88,11 @@ class _Fre:
     updates: int
 
 
+_U16_MAX = 0xFFFF
+_U32_MAX = 0xFFFF_FFFF
+_new_tuple = tuple.__new__  # NamedTuple construction without its Python-level __new__
+
+
 def _u16(v: float) -> int:
     return 0 if v < 0 else 0xFFFF if v > 0xFFFF else round(v)
 
@@ -118,6 +123,7 @@ class RangeModel:
         self._fre: dict[int, _Fre] = {}
         self._sigma_mm = config.range_sigma_mm
         self._bias = dict(config.range_bias_mm)
+        self._attenuation: dict[tuple[int, bool], float] = {}  # (tx gain, LOS) -> vPeak factor
 
     def reset(self) -> None:
         """Power loss: the on-board filters start again."""
@@ -143,8 +149,20 @@ class RangeModel:
         p = self._config.range_dropout
         return p > 0.0 and self._drop.uniform() < p
 
+    def measure_from(self, anchor_id: int, x_m: float, y_m: float, t_s: float, pii: int,
+                     tx_gain: int) -> Reading | None:
+        """``measure`` for the rover antenna at (x, y); None when beyond the PII's reach."""
+        ax, ay, az = self._anchors[anchor_id]
+        dz = az - self._antenna_h_m
+        range_m = math.sqrt((ax - x_m) ** 2 + (ay - y_m) ** 2 + dz * dz)  # true_range_m
+        if not range_m <= PII_MAX_RANGE_M[pii]:  # not in_reach
+            return None
+        return self.measure(anchor_id, range_m, t_s, tx_gain)
+
     def measure(self, anchor_id: int, range_m: float, t_s: float, tx_gain: int) -> Reading:
         """The fields of a successful conversation at ``t_s`` with true range ``range_m``."""
+        # Hot (once per range): the clamps of _u16 / _u32 are written inline; the values
+        # and the order of the draws are those of the model in the module docstring.
         ep = self.nlos_at(anchor_id, t_s) if anchor_id in self._episodes else None
         r_mm = range_m * 1000.0
         if ep is None:
@@ -153,14 +171,21 @@ class RangeModel:
             sigma, extra = ep.sigma_mm, ep.bias_mm
         mean_mm = r_mm + self._bias.get(anchor_id, 0.0) + extra
         normal_err = self._err.normal
-        prm = _u32(mean_mm + sigma * self._prm.normal())
-        prm_err = max(1, _u16(sigma * (1.0 + 0.1 * normal_err())))
+        v = mean_mm + sigma * self._prm.normal()
+        prm = 0 if v < 0 else _U32_MAX if v > _U32_MAX else round(v)
+        v = sigma * (1.0 + 0.1 * normal_err())
+        prm_err = 1 if v < 1.5 else _U16_MAX if v > _U16_MAX else round(v)  # max(1, _u16(v))
         # Signal: vPeak falls as 1/r; TX gain and NLOS attenuate it.
-        att_db = (63 - tx_gain) * GAIN_DB_PER_STEP + (NLOS_ATTENUATION_DB if ep else 0.0)
-        vpeak = VPEAK_AT_1M / max(0.3, range_m) * 10.0 ** (-att_db / 20.0)
-        vpeak *= 1.0 + 0.05 * self._signal.normal()
-        noise = NOISE_COUNTS + 8.0 * self._signal.normal()
-        vpeak_i, noise_i = max(1, _u16(vpeak)), max(1, _u16(noise))
+        att = self._attenuation.get((tx_gain, ep is None))
+        if att is None:
+            att_db = (63 - tx_gain) * GAIN_DB_PER_STEP + (NLOS_ATTENUATION_DB if ep else 0.0)
+            att = self._attenuation[(tx_gain, ep is None)] = 10.0 ** (-att_db / 20.0)
+        vpeak = VPEAK_AT_1M / max(0.3, range_m) * att
+        signal = self._signal.normal
+        vpeak *= 1.0 + 0.05 * signal()
+        noise = NOISE_COUNTS + 8.0 * signal()
+        vpeak_i = 1 if vpeak < 1.5 else _U16_MAX if vpeak > _U16_MAX else round(vpeak)
+        noise_i = 1 if noise < 1.5 else _U16_MAX if noise > _U16_MAX else round(noise)
         saturated = ep is None and range_m < SATURATION_RANGE_M
         led = LED_NLOS if ep else LED_LOS
         if saturated:
@@ -171,12 +196,14 @@ class RangeModel:
         frac = 0.1 + 0.2 * (range_m / 100.0 if range_m < 100.0 else 1.0)
         cre_sigma = frac * r_mm * (2.0 if saturated else 1.0)
         cre_mean = mean_mm * (NLOS_CRE_FACTOR if ep else 1.0)
-        cre = _u32(cre_mean + cre_sigma * self._cre.normal())
-        cre_err = max(1, _u16(frac * r_mm * (1.0 + 0.1 * normal_err())))
+        v = cre_mean + cre_sigma * self._cre.normal()
+        cre = 0 if v < 0 else _U32_MAX if v > _U32_MAX else round(v)
+        v = frac * r_mm * (1.0 + 0.1 * normal_err())
+        cre_err = 1 if v < 1.5 else _U16_MAX if v > _U16_MAX else round(v)
         fre, fre_err, frv, frv_err = self._filter(anchor_id, prm, prm_err, t_s, saturated)
         tof = round(prm * TOF_BINS_PER_MM)
-        return Reading(prm, cre, fre, prm_err, cre_err, fre_err, frv, frv_err, led, noise_i,
-                       vpeak_i, min(tof, 2147483647))
+        return _new_tuple(Reading, (prm, cre, fre, prm_err, cre_err, fre_err, frv, frv_err, led,
+                                    noise_i, vpeak_i, min(tof, 2147483647)))
 
     def _filter(self, anchor_id: int, prm: int, prm_err: int, t_s: float,
                 saturated: bool) -> tuple[int, int, int, int]:
@@ -187,13 +214,18 @@ class RangeModel:
         dt = t_s - f.t_s
         predicted = f.r_mm + f.v_mm_s * dt
         innov = prm - predicted
-        f.r_mm = predicted + FRE_ALPHA * innov
-        f.v_mm_s += FRE_BETA * innov / dt
-        f.var_mm2 += FRE_LAMBDA * (innov * innov - f.var_mm2)
+        f.r_mm = r = predicted + FRE_ALPHA * innov
+        f.v_mm_s = v = f.v_mm_s + FRE_BETA * innov / dt
+        f.var_mm2 = var = f.var_mm2 + FRE_LAMBDA * (innov * innov - f.var_mm2)
         f.t_s = t_s
-        f.updates += 1
-        rms = math.sqrt(f.var_mm2)
+        f.updates = updates = f.updates + 1
+        rms = math.sqrt(var)
         margin = FRE_CONSISTENT * (FRE_SATURATED if saturated else 1.0)
-        fre_err = _u16(max(0.0, rms - margin * prm_err)) if f.updates >= 4 else _u16(rms)
-        frv_err = _u16(FRE_RATE_GAIN * rms / dt)
-        return _u32(f.r_mm), fre_err, _i16(f.v_mm_s), frv_err
+        # the clamps of _u16 / _u32 / _i16, inline (once per range)
+        e = max(0.0, rms - margin * prm_err) if updates >= 4 else rms
+        fre_err = 0 if e < 0 else _U16_MAX if e > _U16_MAX else round(e)
+        e = FRE_RATE_GAIN * rms / dt
+        frv_err = 0 if e < 0 else _U16_MAX if e > _U16_MAX else round(e)
+        fre = 0 if r < 0 else _U32_MAX if r > _U32_MAX else round(r)
+        frv = -0x8000 if v < -0x8000 else 0x7FFF if v > 0x7FFF else round(v)
+        return fre, fre_err, frv, frv_err

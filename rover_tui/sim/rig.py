@@ -65,6 +65,7 @@ class SimRig:
         self._faults = sorted(actions)
         self.fault_log: list[tuple[float, str, str]] = []  # (t_s, port, "unplug"/"replug")
         self._ports = tuple(self.ports.values())
+        self._devices = tuple((port, port.device) for port in self._ports)
 
     @property
     def now_s(self) -> float:
@@ -96,9 +97,9 @@ class SimRig:
     def next_event_s(self) -> float | None:
         """When a port next has a complete frame, or a fault fires (None: never)."""
         best = self._faults[0][0] if self._faults else math.inf
-        for port in self._ports:
-            if port.plugged and port.is_open:
-                t = port.device.next_event_s()
+        for port, device in self._devices:
+            if port.live:
+                t = device.next_event_s()
                 if t is not None and t < best:
                     best = t
         if best == math.inf:
@@ -108,10 +109,18 @@ class SimRig:
 
     def advance_to(self, t_s: float) -> None:
         """Move the clock to ``t_s``: integrate the world, fire faults, fill the ports."""
-        now = self.clock.now_s
-        if not self._faults and t_s - now <= MAX_CHUNK_S:  # the usual, short step
-            self._step_to(t_s)
+        clock = self.clock
+        if not self._faults and t_s - clock.now_s <= MAX_CHUNK_S:  # the usual, short step
+            # _step_to, inline (once per loop step)
+            clock.advance_to(t_s)
+            self.world.advance_to(t_s)
+            for port, device in self._devices:
+                if t_s >= device.quiet_until_s and port.plugged:
+                    ev = device.next_event_s()
+                    if ev is not None and ev <= t_s:
+                        port.pump()
             return
+        now = clock.now_s
         while True:
             target = min(t_s, now + MAX_CHUNK_S)
             if self._faults and self._faults[0][0] <= target:
@@ -136,8 +145,9 @@ class SimRig:
         # port's host buffer), read or not: so an event that emits nothing (the MTi's
         # wake-up deadline) cannot stall an event-driven loop, a port nobody reads keeps
         # its device's queue short, and the world is never asked about the distant past.
-        for port in self._ports:
-            if port.plugged:
-                ev = port.device.next_event_s()
+        for port, device in self._devices:
+            # quiet_until_s <= next_event_s(): before it the answer is no, without a call
+            if t_s >= device.quiet_until_s and port.plugged:
+                ev = device.next_event_s()
                 if ev is not None and ev <= t_s:
                     port.pump()

@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections import deque
 
 BITS_PER_BYTE_8N1 = 10  # start bit, 8 data bits, stop bit
+_INF = float("inf")
+_QUIET_MARGIN = 1 - 1e-5  # see UartLine.quiet_until_s
 
 
 def byte_time_s(baud: int) -> float:
@@ -22,15 +24,22 @@ def byte_time_s(baud: int) -> float:
 class UartLine:
     """Frames queued on one wire; see the module docstring."""
 
-    __slots__ = ("_frames", "_free_s", "byte_s")
+    __slots__ = ("_free_s", "_sent", "byte_s", "frames", "frames_taken", "quiet_until_s")
 
     def __init__(self, baud: int) -> None:
         if baud <= 0:
             raise ValueError(f"baud must be positive; got {baud}")
         self.byte_s = byte_time_s(baud)
-        # [start_s, data, bytes already taken]
-        self._frames: deque[list[object]] = deque()
+        # (start_s, end_s, data) per queued frame, read-only outside this class; only the
+        # head can be partly taken (_sent bytes). frames_taken counts the frames completed.
+        self.frames: deque[tuple[float, float, bytes]] = deque()
+        self.frames_taken = 0
+        self._sent = 0
         self._free_s = float("-inf")
+        # Before this time ``take`` returns nothing new (inf: nothing queued). It sits a
+        # hundred-thousandth of a byte before the next byte's stop bit, well clear of the
+        # rounding that ``take``'s own epsilon absorbs, so polling early is exact and cheap.
+        self.quiet_until_s = _INF
 
     @property
     def free_at_s(self) -> float:
@@ -39,14 +48,17 @@ class UartLine:
 
     @property
     def idle(self) -> bool:
-        return not self._frames
+        return not self.frames
 
     def send(self, data: bytes, ready_s: float) -> float:
         """Queue ``data`` ready at ``ready_s``; returns when its last byte is out."""
         start = max(self._free_s, ready_s)
-        self._free_s = start + len(data) * self.byte_s
-        self._frames.append([start, data, 0])
-        return self._free_s
+        self._free_s = end = start + len(data) * self.byte_s
+        frames = self.frames
+        if not frames:
+            self.quiet_until_s = start + _QUIET_MARGIN * self.byte_s
+        frames.append((start, end, data))
+        return end
 
     def end_of_frame_s(self, n_bytes: int, ready_s: float) -> float:
         """When a frame of ``n_bytes`` ready at ``ready_s`` would be out, if sent next."""
@@ -55,10 +67,8 @@ class UartLine:
 
     def head_end_s(self) -> float | None:
         """When the frame now on the wire is complete (None when the line is idle)."""
-        if not self._frames:
-            return None
-        start, data, _ = self._frames[0]
-        return start + len(data) * self.byte_s  # type: ignore[operator, arg-type]
+        frames = self.frames
+        return frames[0][1] if frames else None
 
     def backlog_bytes(self, now_s: float) -> float:
         """Bytes queued but not yet on the wire at ``now_s``."""
@@ -66,30 +76,52 @@ class UartLine:
 
     def take(self, now_s: float) -> bytes:
         """Every byte completely transmitted by ``now_s`` and not taken before."""
-        frames = self._frames
-        if not frames:
+        if now_s < self.quiet_until_s:
             return b""
-        out: list[bytes] = []
+        frames = self.frames  # not empty: quiet_until_s is inf when it is
         byte_s = self.byte_s
+        start, _, data = frames[0]
+        sent = self._sent
+        # Byte k is complete at start + (k + 1) * byte_s; the epsilon absorbs the rounding
+        # of a caller that polls at exactly head_end_s().
+        done = int((now_s - start) / byte_s + 1e-6)
+        if done < len(data):  # mid-frame: a partial frame, as from a real port
+            if done <= sent:
+                return b""
+            self._sent = done
+            self.quiet_until_s = start + (done + _QUIET_MARGIN) * byte_s
+            return data[sent:done]
+        frames.popleft()
+        if not frames:  # the usual case: the one frame on the wire is complete
+            self._sent = 0
+            self.frames_taken += 1
+            self.quiet_until_s = _INF
+            return data[sent:] if sent else data
+        out = [data[sent:] if sent else data]
+        taken = 1
+        sent = 0
+        quiet = _INF
         while frames:
-            f = frames[0]
-            start: float = f[0]  # type: ignore[assignment]
-            data: bytes = f[1]  # type: ignore[assignment]
-            sent: int = f[2]  # type: ignore[assignment]
-            # Byte k is complete at start + (k + 1) * byte_s; the epsilon absorbs the
-            # rounding of a caller that polls at exactly head_end_s().
+            start, _, data = frames[0]
             done = int((now_s - start) / byte_s + 1e-6)
             if done >= len(data):
-                out.append(data[sent:] if sent else data)
+                out.append(data)
                 frames.popleft()
+                taken += 1
                 continue
-            if done > sent:
-                out.append(data[sent:done])
-                f[2] = done
+            if done > 0:
+                out.append(data[:done])
+                sent = done
+            quiet = start + (sent + _QUIET_MARGIN) * byte_s
             break
-        return b"".join(out)
+        self._sent = sent
+        self.frames_taken += taken
+        self.quiet_until_s = quiet
+        return out[0] if len(out) == 1 else b"".join(out)
 
     def clear(self) -> None:
         """Drop everything queued (power loss)."""
-        self._frames.clear()
+        self.frames.clear()
+        self._sent = 0
         self._free_s = float("-inf")
+        self.quiet_until_s = _INF

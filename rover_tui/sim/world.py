@@ -44,6 +44,7 @@ from rover_tui.sim.noise import NoiseStream
 from rover_tui.sim.trace import TruthSample, TruthTrace
 
 SLIP_INTERVAL_S = 0.1
+_new_tuple = tuple.__new__  # NamedTuple construction without its Python-level __new__
 _SETTLED_M_S = 1e-6
 
 
@@ -111,6 +112,7 @@ class SimWorld:
         self._t0 = t0
         self._t = t0
         self._pwm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._sides = (0.0, 0.0)  # wheel_command's (left, right), for trace samples
         self._f_turn = 0.0
         self._slip_index = 0
         self._next_slip_s = t0 + SLIP_INTERVAL_S
@@ -124,6 +126,8 @@ class SimWorld:
         self.trace = TruthTrace()
         self._grid_k = 0
         self._grid_next = t0
+        # advance_to has work (a trace sample or a checkpoint) only from here on
+        self._stop_s = min(self._grid_next, self._cp_end)
 
     # ------------------------------------------------------------------ commands
     @property
@@ -145,10 +149,12 @@ class SimWorld:
         """Apply per-motor signed PWM (%) at the clock's now (or the world's time if later)."""
         now = max(self._clock.now_s, self._t)
         self.advance_to(now)
-        pwm = tuple(max(-100.0, min(100.0, float(p))) for p in (m1, m2, m3, m4))
+        pwm = (max(-100.0, min(100.0, float(m1))), max(-100.0, min(100.0, float(m2))),
+               max(-100.0, min(100.0, float(m3))), max(-100.0, min(100.0, float(m4))))
         if pwm == self._pwm:
             return
-        self._pwm = pwm  # type: ignore[assignment]
+        self._pwm = pwm
+        self._sides = ((pwm[1] + pwm[3]) / 2.0, (pwm[0] + pwm[2]) / 2.0)
         u = [g * p if abs(p) >= self._deadband else 0.0 for g, p in zip(self._gain, pwm)]
         ml, mr = (u[1] + u[3]) / 2.0, (u[0] + u[2]) / 2.0
         total = abs(ml) + abs(mr)
@@ -168,40 +174,79 @@ class SimWorld:
         """Integrate up to ``t_s``; earlier times are a no-op (the world never rewinds)."""
         if t_s <= self._t:
             return
+        if t_s < self._stop_s:  # the usual step: no trace sample, no checkpoint on the way
+            self._t = t_s
+            return
         while True:
-            upto = min(t_s, self._cp_end)
+            end = self._cp_end
+            upto = min(t_s, end)
             while self._grid_next <= upto:
                 self.trace.append(self._sample(self._grid_next))
                 self._grid_k += 1
                 self._grid_next = self._t0 + self._grid_k * self._trace_dt
-            if self._cp_end > t_s:
+            if end > t_s:
                 break
-            self._roll(self._cp_end)
+            self._roll(end)
         self._t = t_s
+        self._stop_s = min(self._grid_next, self._cp_end)
 
     # ------------------------------------------------------------------ truth
     def truth_at(self, t_s: float) -> TruthState:
         """The true state at ``t_s`` (advancing if it is ahead; within ``history_s`` behind)."""
         if t_s > self._t:
             self.advance_to(t_s)
-        if t_s >= self._times[-1]:  # the usual case: within the latest checkpoint
-            return self._eval(self._cps[-1], t_s)
-        i = bisect.bisect_right(self._times, t_s) - 1
-        if i < 0:
-            raise ValueError(
-                f"truth at {t_s:.6f} s is older than the world's history (from "
-                f"{self._times[0]:.6f} s; history_s={self._history_s})"
-            )
-        return self._eval(self._cps[i], t_s)
+        times = self._times
+        if t_s >= times[-1]:  # the usual case: within the latest checkpoint
+            cp = self._cps[-1]
+        else:
+            i = bisect.bisect_right(times, t_s) - 1
+            if i < 0:
+                raise ValueError(
+                    f"truth at {t_s:.6f} s is older than the world's history (from "
+                    f"{times[0]:.6f} s; history_s={self._history_s})"
+                )
+            cp = self._cps[i]
+        # The motion from the checkpoint (closed form, see the module docstring) and the
+        # chord, inline: this runs for every IMU sample. _pose_from has the same arithmetic.
+        t0, x0, y0, th0, ml0, mr0, ml, mr, fl, fr, te, settled = cp
+        tau = t_s - t0
+        if settled:
+            vl, vr = fl * ml, fr * mr
+            v, w = (vl + vr) / 2.0, (vr - vl) / te
+            dist, dth, a_t = v * tau, w * tau, 0.0
+        else:
+            lag = self._lag_s
+            e = math.exp(-tau / lag)
+            g = lag * (1.0 - e)
+            ul, ur = fl * ml, fr * mr
+            vl0, vr0 = fl * ml0, fr * mr0
+            u, v0 = (ul + ur) / 2.0, (vl0 + vr0) / 2.0
+            w_inf, w0 = (ur - ul) / te, (vr0 - vl0) / te
+            dist, dth = u * tau + (v0 - u) * g, w_inf * tau + (w0 - w_inf) * g
+            v, w, a_t = u + (v0 - u) * e, w_inf + (w0 - w_inf) * e, -(v0 - u) * e / lag
+        half = 0.5 * dth
+        k = 1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half
+        c = th0 + half
+        x, y, th = x0 + dist * k * math.cos(c), y0 + dist * k * math.sin(c), th0 + dth
+        c, s = math.cos(th), math.sin(th)
+        a_n = v * w
+        h = th if -math.pi < th <= math.pi else wrap_angle(th)
+        return _new_tuple(TruthState, (t_s, x, y, h, v, w, v * c, v * s, a_t * c - a_n * s,
+                                       a_t * s + a_n * c))
 
     def position_at(self, t_s: float) -> tuple[float, float]:
         """The true (x, y) at ``t_s``: ``truth_at`` without the rest, for ranging."""
         if t_s > self._t:
             self.advance_to(t_s)
-        i = -1 if t_s >= self._times[-1] else bisect.bisect_right(self._times, t_s) - 1
-        if i == -1 and t_s < self._times[0]:
-            self.truth_at(t_s)  # raises with the full message
-        x, y, _ = self._pose_from(self._cps[i], t_s)
+        times = self._times
+        if t_s >= times[-1]:
+            cp = self._cps[-1]
+        else:
+            i = bisect.bisect_right(times, t_s) - 1
+            if i < 0:
+                self.truth_at(t_s)  # raises with the full message
+            cp = self._cps[i]
+        x, y, _ = self._pose_from(cp, t_s)
         return x, y
 
     def state_at_now(self) -> TruthState:
@@ -262,12 +307,13 @@ class SimWorld:
         if settled:
             sl, sr = ml, mr
         fl, fr = slip if slip is not None else (cp.fl, cp.fr)
-        return _Checkpoint(t, x, y, th, sl, sr, ml, mr, fl, fr, te, settled)
+        return _new_tuple(_Checkpoint, (t, x, y, th, sl, sr, ml, mr, fl, fr, te, settled))
 
     def _push(self, cp: _Checkpoint) -> None:
         self._cps.append(cp)
         self._times.append(cp.t)
         self._cp_end = self._end_of(cp)
+        self._stop_s = min(self._grid_next, self._cp_end)
         if len(self._cps) > self._prune_at:
             cut = bisect.bisect_left(self._times, self._t - self._history_s) - 1
             if cut > 0:
@@ -275,44 +321,30 @@ class SimWorld:
                 del self._times[:cut]
             self._prune_at = len(self._cps) + 4096
 
-    def _motion(self, cp: _Checkpoint, tau: float) -> tuple[float, float, float, float, float]:
-        """(distance, turned angle, speed, yaw rate, tangential accel) after ``tau`` s."""
-        te = cp.te
-        if cp.settled:
-            vl, vr = cp.fl * cp.ml, cp.fr * cp.mr
-            v, w = (vl + vr) / 2.0, (vr - vl) / te
-            return v * tau, w * tau, v, w, 0.0
-        lag = self._lag_s
-        e = math.exp(-tau / lag)
-        g = lag * (1.0 - e)
-        ul, ur = cp.fl * cp.ml, cp.fr * cp.mr
-        vl0, vr0 = cp.fl * cp.ml0, cp.fr * cp.mr0
-        u, v0 = (ul + ur) / 2.0, (vl0 + vr0) / 2.0
-        w_inf, w0 = (ur - ul) / te, (vr0 - vl0) / te
-        return (u * tau + (v0 - u) * g, w_inf * tau + (w0 - w_inf) * g,
-                u + (v0 - u) * e, w_inf + (w0 - w_inf) * e, -(v0 - u) * e / lag)
-
     def _pose_from(self, cp: _Checkpoint, t: float) -> tuple[float, float, float]:
-        dist, dth, _, _, _ = self._motion(cp, t - cp.t)
-        return _chord(cp, dist, dth)
-
-    def _eval(self, cp: _Checkpoint, t: float) -> TruthState:
-        dist, dth, v, w, a_t = self._motion(cp, t - cp.t)
-        x, y, th = _chord(cp, dist, dth)
-        c, s = math.cos(th), math.sin(th)
-        a_n = v * w
-        h = th if -math.pi < th <= math.pi else wrap_angle(th)
-        return TruthState(t, x, y, h, v, w, v * c, v * s, a_t * c - a_n * s, a_t * s + a_n * c)
+        """(x, y, unwrapped heading) at ``t`` from checkpoint ``cp``: the distance and the
+        turned angle in closed form, then the chord. truth_at repeats this arithmetic."""
+        t0, x0, y0, th0, ml0, mr0, ml, mr, fl, fr, te, settled = cp
+        tau = t - t0
+        if settled:
+            vl, vr = fl * ml, fr * mr
+            dist, dth = (vl + vr) / 2.0 * tau, (vr - vl) / te * tau
+        else:
+            lag = self._lag_s
+            e = math.exp(-tau / lag)
+            g = lag * (1.0 - e)
+            ul, ur = fl * ml, fr * mr
+            vl0, vr0 = fl * ml0, fr * mr0
+            u, v0 = (ul + ur) / 2.0, (vl0 + vr0) / 2.0
+            w_inf, w0 = (ur - ul) / te, (vr0 - vl0) / te
+            dist, dth = u * tau + (v0 - u) * g, w_inf * tau + (w0 - w_inf) * g
+        half = 0.5 * dth
+        k = 1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half
+        c = th0 + half
+        return x0 + dist * k * math.cos(c), y0 + dist * k * math.sin(c), th0 + dth
 
     def _sample(self, t: float) -> TruthSample:
         i = bisect.bisect_right(self._times, t) - 1
         x, y, th = self._pose_from(self._cps[i], t)
-        cmd = self.wheel_command
-        return TruthSample(t, x, y, wrap_angle(th), cmd.left_pct, cmd.right_pct)
-
-
-def _chord(cp: _Checkpoint, dist: float, dth: float) -> tuple[float, float, float]:
-    half = 0.5 * dth
-    k = 1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half
-    c = cp.th + half
-    return cp.x + dist * k * math.cos(c), cp.y + dist * k * math.sin(c), cp.th + dth
+        left, right = self._sides
+        return TruthSample(t, x, y, wrap_angle(th), left, right)

@@ -5,9 +5,10 @@
 Drives a ``SimRig`` the way the runner's ``--sim --speed max`` loop will: an event-driven
 loop that sends the next SEND_RANGE_REQUEST (round robin over the anchors) as soon as the
 previous RANGE_INFO is in, lets the MTi stream Euler + free acceleration at 100 Hz, and
-sets a wheel command every 20 ms (50 Hz). It reports the wall time per simulated second
-with the host-side decoding subtracted (measured separately on the same bytes), and per
-device event. Times are this process's CPU time (``time.process_time``), so other jobs on a
+sets a wheel command every 20 ms (50 Hz). Like the runner, it decodes both streams as they
+come. It reports the time per simulated second with that host-side decoding (and the
+request encoding) subtracted, measured again separately on the same bytes, and per device
+event. Times are this process's CPU time (``time.process_time``), so other jobs on a
 shared machine disturb them less than wall time; the best of ``--repeat`` runs is shown.
 """
 
@@ -34,7 +35,7 @@ from rover_tui.sim.rig import SimRig
 
 def run(seconds: float, rcm_baud: int) -> dict[str, float]:
     rig = SimRig(SimConfig(seed=1, rcm_baud=rcm_baud))
-    rcm_dec, _imu_dec = RcmDecoder(), XbusDecoder()
+    rcm_dec, imu_dec = RcmDecoder(), XbusDecoder()
     rcm_bytes: list[bytes] = []
     imu_bytes: list[bytes] = []
     anchors = rig.site.anchor_ids
@@ -69,6 +70,7 @@ def run(seconds: float, rcm_baud: int) -> dict[str, float]:
         data = rig.imu_port.read_available()
         if data:
             imu_bytes.append(data)
+            imu_dec.feed(data)  # as the runner does; subtracted below with the RCM decoding
         if not pending:
             msg_id = (msg_id + 1) & 0xFFFF
             rig.rcm_port.write(rcm_encode(RangeRequest(msg_id, anchors[msg_id % len(anchors)])))

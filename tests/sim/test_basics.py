@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from rover_tui.sim.clock import ClockError, VirtualClock
 from rover_tui.sim.noise import NoiseBank, NoiseStream
@@ -83,3 +85,47 @@ def test_uart_frames_queue_back_to_back() -> None:
     assert line.idle and line.take(2.0) == b""
     with pytest.raises(ValueError):
         UartLine(0)
+
+
+def _reference_take(frames: list[list], now_s: float, byte_s: float) -> bytes:
+    """The byte timing without shortcuts: byte k of a frame is out at start + (k+1) byte_s."""
+    out = b""
+    while frames:
+        start, data, sent = frames[0]
+        done = int((now_s - start) / byte_s + 1e-6)
+        if done >= len(data):
+            out += data[sent:]
+            frames.pop(0)
+            continue
+        if done > sent:
+            out += data[sent:done]
+            frames[0][2] = done
+        break
+    return out
+
+
+@given(
+    st.lists(st.tuples(st.integers(1, 60), st.floats(0.0, 0.02)), min_size=1, max_size=6),
+    st.lists(st.floats(0.0, 0.08), min_size=1, max_size=40),
+    st.sampled_from([9600, 115200, 921600]),
+)
+def test_uart_take_matches_the_byte_timing_at_any_poll_times(
+    sends: list[tuple[int, float]], polls: list[float], baud: int
+) -> None:
+    line = UartLine(baud)
+    b = byte_time_s(baud)
+    ref: list[list] = []
+    free = -math.inf
+    ready = 0.0
+    for k, (n, gap) in enumerate(sends):
+        ready += gap
+        data = bytes([k]) * n
+        line.send(data, ready)
+        start = max(free, ready)
+        free = start + n * b
+        ref.append([start, data, 0])
+    for now in sorted(polls) + [free, free + 1.0]:
+        expected = _reference_take(ref, now, b)
+        assert line.take(now) == expected
+        assert (line.head_end_s() is None) == (not ref)
+    assert line.idle

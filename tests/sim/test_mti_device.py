@@ -103,6 +103,19 @@ def test_without_wakeup_ack_it_measures_with_the_factory_output() -> None:
     assert yaw == pytest.approx(90.0, abs=5)
 
 
+def test_writes_handled_in_one_poll_are_answered_once() -> None:
+    # WakeUpAck cancels the wake-up deadline while later writes are still queued: each of
+    # them must still be handled exactly once (it once was twice: the cancel rebuilt the
+    # event list the poll was walking).
+    _, _, dev = imu()
+    ((t_w, _),) = decode_xbus(run_device(dev, 0.1))
+    for msg in (WakeUpAck(), GoToConfig(), ReqDID()):
+        dev.receive(encode(msg), t_w + 0.01)
+    replies = [m for t in (t_w + 0.05, t_w + 0.5, t_w + 1.0) for _, m in decode_xbus([(t, dev.poll(t))])]
+    assert replies == [GoToConfigAck(), DeviceID(0x03881234)]
+    assert dev.state is MtiState.CONFIG
+
+
 def test_late_wakeup_ack_is_too_late() -> None:
     _, _, dev = imu()
     ((t_w, _),) = decode_xbus(run_device(dev, 0.1))

@@ -5,12 +5,17 @@ UART frame ``A5 A5 | u16 payload length | payload | u16 CRC-16/XMODEM of payload
 payload of the UDP / USB forms (``encode_payload`` / ``decode_payload``), and the
 incremental decoder of the stream contract (docs/architecture.md). The spec-level value
 checks live here because encode (LinkProtocolError) and decode (bad_payload) share them,
-so that whatever decodes also re-encodes. The decoder's hot path stays in this one module.
+so that whatever decodes also re-encodes. The decoder's hot path stays in this one module;
+``encode`` tries a precompiled struct per layout first (``_FAST``) and falls back to the
+checked path, which names the bad field, whenever that cannot vouch for a message.
 """
 
 from __future__ import annotations
 
 import binascii
+import struct
+from collections.abc import Callable
+from operator import attrgetter
 from typing import Any, Final, TypeAlias
 
 from rover_tui.errors import LinkProtocolError
@@ -23,7 +28,13 @@ from rover_tui.link.rcm.constants import (
     MAX_PAYLOAD_BYTES,
     MIN_PAYLOAD_BYTES,
     SYNC,
+    AntennaMode,
+    ConfigFlags,
+    ConfirmStatus,
+    LedFlags,
+    MeasurementType,
     MsgType,
+    RangeStatus,
 )
 from rover_tui.link.rcm.layouts import (
     _BY_CLASS,
@@ -32,7 +43,9 @@ from rover_tui.link.rcm.layouts import (
     _CONFIG_NAMES,
     _CRC,
     _FRAME_HEAD,
+    _LAYOUTS,
     _RANGES,
+    _Layout,
 )
 from rover_tui.link.rcm.messages import (
     ChannelizedRangeRequest,
@@ -114,8 +127,10 @@ def _check_width(value: object, code: str, where: str) -> None:
             raise LinkProtocolError(f"{where}: expected an int in {low}..{high}, got {value!r}")
 
 
-def encode_payload(msg: RcmMessage) -> bytes:
-    """The bare payload (UDP form, §1.1). Raises LinkProtocolError naming a bad field."""
+def _encode_payload_checked(msg: RcmMessage) -> bytes:
+    """The payload, every field checked in wire order: the reference path, which names the
+    first bad field. ``encode`` / ``encode_payload`` take it whenever the fast path cannot
+    vouch for a message."""
     layout = _BY_CLASS.get(type(msg))
     if layout is None:
         raise LinkProtocolError(f"not an RCM message: {type(msg).__name__}")
@@ -144,9 +159,120 @@ def encode_payload(msg: RcmMessage) -> bytes:
     return layout.struct.pack(*values) + data
 
 
+# The fast path. The simulator encodes ~170 frames per simulated second, and the per-field
+# checks above cost ~6 us of a RANGE_INFO's ~8. For a message whose integer fields are all
+# of plain int types (int or one of this protocol's IntEnums, never bool), one precompiled
+# struct.pack both encodes and range-checks them: its ">B/H/I/h/i" codes raise struct.error
+# outside exactly the _RANGES limits. Anything else (another type, an out-of-range value, a
+# semantic problem, an rcmConfiguration or char[32] field) returns None and the caller
+# takes the checked path, which raises the same LinkProtocolError as always.
+_INT_TYPES: Final = frozenset(
+    (int, MsgType, ConfirmStatus, AntennaMode, ConfigFlags, LedFlags, RangeStatus,
+     MeasurementType)
+)  # fmt: skip
+_Fast: TypeAlias = Callable[[Any], "bytes | None"]
+
+
+def _make_fast(layout: _Layout) -> tuple[_Fast, _Fast] | None:
+    """(frame encoder, payload encoder) for a layout of plain ints (and at most a trailing
+    ``data:*``); None for layouts with a config record or a char[32]."""
+    names = [name for name, code in layout.wire if code in _RANGES]
+    has_data = layout.has_data
+    if len(names) + has_data != len(layout.wire):
+        return None
+    get: Callable[[Any], tuple[Any, ...]]
+    if len(names) == 1:
+        only = names[0]
+
+        def get(msg: Any) -> tuple[Any, ...]:
+            return (getattr(msg, only),)
+    else:
+        get = attrgetter(*names)
+    # Wire codes after msgType (every code here is a _RANGES key), then dataSize if any.
+    body = struct.Struct(">" + "".join(code for _, code in layout.wire if code in _RANGES)
+                         + ("H" if has_data else ""))
+    prefix = int(layout.msg_type).to_bytes(2, "big")
+    crc0 = binascii.crc_hqx(prefix, 0)  # CRC-16/XMODEM chains: crc(a + b) = crc(b, crc(a))
+    checked = issubclass(layout.cls, _CHECKED)
+    int_types = _INT_TYPES
+    pack = body.pack
+    crc_hqx = binascii.crc_hqx
+    frame_head = _FRAME_HEAD
+
+    def packed(msg: Any) -> bytes | None:
+        """The payload after msgType, or None when the checked path must decide."""
+        values = get(msg)
+        if not int_types.issuperset(map(type, values)):
+            return None
+        try:
+            if has_data:
+                data = msg.data
+                if type(data) is not bytes or len(data) > MAX_DATA_BYTES:
+                    return None
+                out = pack(*values, len(data)) + data
+            else:
+                out = pack(*values)
+        except struct.error:
+            return None
+        if checked and _problem(msg) is not None:
+            return None
+        return out
+
+    def payload(msg: Any) -> bytes | None:
+        rest = packed(msg)
+        return None if rest is None else prefix + rest
+
+    if has_data:
+
+        def frame(msg: Any) -> bytes | None:
+            rest = packed(msg)
+            if rest is None:
+                return None
+            crc = crc_hqx(rest, crc0)
+            return frame_head.pack(SYNC, 2 + len(rest)) + prefix + rest + crc.to_bytes(2, "big")
+
+        return frame, payload
+
+    head = frame_head.pack(SYNC, len(prefix) + body.size) + prefix
+
+    def fixed_frame(msg: Any) -> bytes | None:  # packed() inline: the simulator's hot path
+        values = get(msg)
+        if not int_types.issuperset(map(type, values)):
+            return None
+        try:
+            rest = pack(*values)
+        except struct.error:
+            return None
+        if checked and _problem(msg) is not None:
+            return None
+        return head + rest + crc_hqx(rest, crc0).to_bytes(2, "big")
+
+    return fixed_frame, payload
+
+
+_FAST: Final[dict[type, tuple[_Fast, _Fast]]] = {
+    layout.cls: fast for layout in _LAYOUTS if (fast := _make_fast(layout)) is not None
+}
+
+
+def encode_payload(msg: RcmMessage) -> bytes:
+    """The bare payload (UDP form, §1.1). Raises LinkProtocolError naming a bad field."""
+    fast = _FAST.get(type(msg))
+    if fast is not None:
+        payload = fast[1](msg)
+        if payload is not None:
+            return payload
+    return _encode_payload_checked(msg)
+
+
 def encode(msg: RcmMessage) -> bytes:
     """The UART frame: ``A5 A5 | length | payload | CRC`` (§1.1)."""
-    payload = encode_payload(msg)
+    fast = _FAST.get(type(msg))
+    if fast is not None:
+        frame = fast[0](msg)
+        if frame is not None:
+            return frame
+    payload = _encode_payload_checked(msg)
     crc = binascii.crc_hqx(payload, 0)
     return _FRAME_HEAD.pack(SYNC, len(payload)) + payload + _CRC.pack(crc)
 

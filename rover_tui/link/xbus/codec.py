@@ -43,7 +43,13 @@ from rover_tui.link.xbus.messages import (
     XbusErrorCode,
     XbusMessage,
 )
-from rover_tui.link.xbus.mtdata2 import _Buffer, _decode_mtdata2, _encode_mtdata2, _Reject
+from rover_tui.link.xbus.mtdata2 import (
+    _Buffer,
+    _decode_mtdata2,
+    _encode_fast,
+    _encode_mtdata2,
+    _Reject,
+)
 
 _EMPTY: Final[dict[type, int]] = {
     WakeUp: Mid.WAKE_UP,
@@ -66,6 +72,7 @@ _FW_SHORT = struct.Struct(">BBB")  # FirmwareRev major, minor, revision (§2.2)
 _FW_LONG = struct.Struct(">BBBII")  # + build number u32, SCM revision u32 (11 B)
 _ENTRY = struct.Struct(">HH")  # SetOutputConfiguration entry: XDI, rate Hz (§2.3)
 _ERROR_CODES: Final[dict[int, XbusErrorCode]] = {int(c): c for c in XbusErrorCode}
+_MT_DATA2: Final = int(Mid.MT_DATA2)
 
 
 def _check_uint(value: object, bits: int, where: str) -> int:
@@ -134,7 +141,18 @@ def _message_data(msg: XbusMessage) -> tuple[int, bytes]:
 
 def encode(msg: XbusMessage) -> bytes:
     """The complete frame, preamble to checksum (§2.1)."""
-    mid, data = _message_data(msg)
+    if type(msg) is MtData2:  # the 100 Hz stream: skip the dispatch below
+        data = _encode_fast(msg)
+        if data is None:
+            data = _encode_mtdata2(msg)
+        bid = msg.bid
+        n = len(data)
+        if type(bid) is int and 0 <= bid <= 0xFF and n <= MAX_STANDARD_LEN:
+            checksum = -(bid + _MT_DATA2 + n + sum(data)) & 0xFF
+            return bytes((PREAMBLE, bid, _MT_DATA2, n)) + data + bytes((checksum,))
+        mid = _MT_DATA2
+    else:
+        mid, data = _message_data(msg)
     bid = _check_uint(msg.bid, 8, f"{type(msg).__name__}.bid")
     n = len(data)
     if n <= MAX_STANDARD_LEN:

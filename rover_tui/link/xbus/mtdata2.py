@@ -4,7 +4,9 @@ This module owns the item table (one entry per full XDI: size, number format, fr
 precision bits), the float / fixed-point conversions, and both directions of the MTData2
 DATA field. Decoding keeps what is needed to rebuild the exact bytes (``layout``,
 ``unknown_items``), and memoizes one whole-DATA ``struct`` per layout seen (``_PLANS``),
-the fast path of the 100 Hz stream. Framing and the other messages are ``xbus.codec``'s.
+the fast path of the 100 Hz stream; encoding memoizes the same kind of plan in front of the
+checked walk that names a bad field (``_encode_fast``). Framing and the other messages are
+``xbus.codec``'s.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 from functools import lru_cache
-from operator import itemgetter
+from operator import attrgetter, is_not, itemgetter
 from typing import Any, Final, NamedTuple, TypeAlias
 
 from rover_tui.errors import LinkProtocolError
@@ -311,7 +313,156 @@ def _encode_item(item: _Item, value: Any, name: str) -> bytes:
         raise LinkProtocolError(f"MtData2.{name}: cannot encode {value!r} ({exc})") from None
 
 
+# ---------------------------------------------------------------------------------------
+# Encoding. The simulator sends ~100 MTData2 a second, always in one layout, so a layout
+# seen once gets a plan: one whole-DATA struct (item headers as constants, direct values)
+# that packs a frame with a single call. The plan only covers what the checked walk below
+# would accept and encode to the same bytes (known direct items, each slot once, no
+# unknown items, every value field not in the layout None); for anything else, and for
+# any value struct refuses, it returns None and the walk runs, naming the bad field.
+
+
+class _EncodePlan(NamedTuple):
+    layout: tuple[int, ...]  # the XDIs this plan was built from (the caller's object)
+    struct: struct.Struct  # per item: XDI u16, size u8, its values (§2.4)
+    template: list[Any]  # pack arguments with the item headers filled in
+    get: Callable[[MtData2], tuple[Any, ...]]  # the layout's value fields, wire order
+    pick: Callable[[tuple[Any, ...]], tuple[Any, ...]]  # the same from all _VALUE_FIELDS
+    absent: Callable[[MtData2], tuple[Any, ...]]  # every other value field
+    nones: tuple[None, ...]  # what ``absent`` returns when the layout is complete
+    places: tuple[tuple[int, int], ...]  # (index in template, values; 0 for a scalar)
+
+
+def _attrs(names: list[str]) -> Callable[[Any], tuple[Any, ...]]:
+    """``attrgetter(*names)`` that always returns a tuple (of one, or none)."""
+    if len(names) > 1:
+        return attrgetter(*names)
+    if names:
+        one = attrgetter(names[0])
+        return lambda obj: (one(obj),)
+    return lambda obj: ()
+
+
+def _items(keys: list[int]) -> Callable[[Any], tuple[Any, ...]]:
+    """``itemgetter(*keys)`` that always returns a tuple (of one, or none)."""
+    if len(keys) > 1:
+        return itemgetter(*keys)
+    if keys:
+        one = itemgetter(keys[0])
+        return lambda obj: (one(obj),)
+    return lambda obj: ()
+
+
+def _make_encode_plan(layout: tuple[int, ...]) -> _EncodePlan | None:
+    fmt = [">"]
+    template: list[Any] = []
+    places: list[tuple[int, int]] = []
+    slots: list[int] = []
+    for xdi in layout:
+        item = _ITEMS.get(xdi) if type(xdi) is int or type(xdi) is Xdi else None
+        if item is None or not item.direct or item.slot in slots:
+            return None
+        slots.append(item.slot)
+        fmt.append("HB" + item.direct)
+        template += (int(xdi), item.size)
+        scalar = item.n_values == 1
+        places.append((len(template), 0 if scalar else item.n_values))
+        template += [None] * item.n_values
+    names = [_VALUE_FIELDS[slot] for slot in slots]
+    others = [name for name in _VALUE_FIELDS if name not in names]
+    return _EncodePlan(
+        layout,
+        struct.Struct("".join(fmt)),
+        template,
+        _attrs(names),
+        _items(slots),
+        _attrs(others),
+        (None,) * len(others),
+        tuple(places),
+    )
+
+
+# layout -> plan, and (frame, precision, which fields are set) -> plan for layout None
+_LAYOUT_PLANS: Final[dict[tuple[int, ...], _EncodePlan | None]] = {}
+_CANONICAL_PLANS: Final[dict[tuple[Any, ...], _EncodePlan | None]] = {}
+_XDI_TYPES: Final = frozenset((int, Xdi))
+_ALL_VALUES: Final = attrgetter(*_VALUE_FIELDS)
+_NO_VALUES: Final = (None,) * len(_VALUE_FIELDS)
+_MISSING: Final[Any] = object()
+
+
+def _encode_plan(
+    plans: dict[Any, _EncodePlan | None], key: Any, layout: tuple[int, ...]
+) -> _EncodePlan | None:
+    if len(plans) >= 64:  # a memo only: odd layouts must not grow it
+        plans.clear()
+    plan = plans[key] = _make_encode_plan(layout)
+    return plan
+
+
+def _encode_fast(m: MtData2) -> bytes | None:
+    """The DATA of ``m`` through a plan, or None when the checked walk must decide."""
+    unknown = m.unknown_items
+    if type(unknown) is not tuple or unknown:
+        return None
+    layout = m.layout
+    values: tuple[Any, ...] | None = None
+    try:
+        if layout is None:
+            frame, precision = m.frame, m.precision
+            if type(frame) is not CoordinateFrame or type(precision) is not Precision:
+                return None
+            values = _ALL_VALUES(m)
+            key = (frame, precision, tuple(map(is_not, values, _NO_VALUES)))
+            plan = _CANONICAL_PLANS.get(key, _MISSING)
+            if plan is _MISSING:
+                canonical = tuple(
+                    _canonical_xdi(slot, frame, precision)
+                    for slot, present in enumerate(key[2])
+                    if present
+                )
+                plan = _encode_plan(_CANONICAL_PLANS, key, canonical)
+        else:
+            if type(layout) is not tuple:
+                return None
+            plan = _LAYOUT_PLANS.get(layout, _MISSING)
+            if plan is _MISSING or (plan is not None and plan.layout is not layout):
+                # a new layout, or one equal to a planned layout: is it made of int XDIs?
+                if not _XDI_TYPES.issuperset(map(type, layout)):
+                    return None
+                if plan is _MISSING:
+                    plan = _encode_plan(_LAYOUT_PLANS, layout, layout)
+        if plan is None:
+            return None
+        if values is None:
+            if plan.absent(m) != plan.nones:
+                return None
+            present = plan.get(m)
+        else:
+            present = plan.pick(values)
+        args = plan.template.copy()
+        for (at, n), value in zip(plan.places, present):
+            if n:
+                if len(value) != n:
+                    return None
+                args[at : at + n] = value
+            else:
+                args[at] = value
+        data: bytes = plan.struct.pack(*args)
+    except (struct.error, OverflowError, ValueError, TypeError):
+        return None
+    return data
+
+
 def _encode_mtdata2(m: MtData2) -> bytes:
+    data = _encode_fast(m)
+    if data is not None:
+        return data
+    return _encode_mtdata2_checked(m)
+
+
+def _encode_mtdata2_checked(m: MtData2) -> bytes:
+    """The checked walk: every item encoded on its own, the first bad field named."""
     values = [getattr(m, name) for name in _VALUE_FIELDS]
     for k, entry in enumerate(m.unknown_items):
         xdi, raw = entry if isinstance(entry, tuple) and len(entry) == 2 else (None, None)

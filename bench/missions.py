@@ -18,9 +18,11 @@ pseudo-terminals by the simulator's pty bridge (``python -m rover_tui.sim.cli``)
 another process, the motors written to a fake sysfs tree the bridge mirrors into the
 world, and this process as the operator on a third pty (transparent XBee). A ~30 s
 mission; the runner's CPU (utime + stime from /proc) over the mission's wall time is its
-share of one core. For comparison, the same mission with the simulator in the runner's
-process (``--sim --speed realtime``). Also the runner's start-up time (spawn to first
-heartbeat on the link) and peak RSS (VmHWM).
+share of one core. For comparison: the same with ``ranging.schedule: reply`` (a request
+on every reply, ~66 ranges/s, one more wake-up per range; the default ``tick`` sends one
+per control cycle), and the mission with the simulator in the runner's process (``--sim
+--speed realtime``). Also the runner's start-up time (spawn to first heartbeat on the
+link) and peak RSS (VmHWM).
 
 Bars (PASS/FAIL, exit status 1 if any fails): median stop error <= 1.0 cm, p95 <= 2.5 cm,
 cross-track RMSE <= 2 cm, turn error <= 1.5 deg, simulation >= 200x real time, runner CPU
@@ -208,10 +210,11 @@ class Operator:
             self.port.write(frame)
 
 
-def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = ()
-                       ) -> dict[str, float]:
+def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
+                       extra_config: str = "") -> dict[str, float]:
     """The runner alone (hardware mode) against the pty bridge in another process.
-    ``runner_prefix``: interpreter options for the runner (e.g. ``-m cProfile -o F``)."""
+    ``runner_prefix``: interpreter options for the runner (e.g. ``-m cProfile -o F``);
+    ``extra_config``: more rover config YAML (e.g. ``control_hz: 25``)."""
     plan = encode_plan(parse_mission(mission_text(seconds)))
     with tempfile.TemporaryDirectory(prefix="rover-bench-") as tmp:
         d = Path(tmp)
@@ -233,7 +236,7 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = ()
             f"devices:\n  rcm: {{url: {paths['rcm']}}}\n  imu: {{url: {paths['imu']}}}\n"
             f"  xbee: {{url: {host.path}}}\n"
             f"link: {{key_file: {KEY_FILE}}}\nmotors: {{sysfs_root: {paths['sysfs']}}}\n"
-            f"log: {{path: {d / 'run.jsonl'}}}\n")
+            f"log: {{path: {d / 'run.jsonl'}}}\n{extra_config}")
         t_spawn = time.monotonic()
         runner = subprocess.Popen([sys.executable, *(runner_prefix or ("-m", "rover_tui.rover.cli")),
                                    "--config", str(cfg)], cwd=ROOT, stdout=subprocess.DEVNULL)
@@ -286,11 +289,14 @@ def main() -> int:
     print(f"\nPart 2: runner cost in --speed realtime, PII 5, IMU 100 Hz, ~{seconds:.0f} s "
           "mission")
     split = split_process_cost(seconds)
+    reply = split_process_cost(seconds, extra_config="ranging: {schedule: reply}\n")
     inproc = in_process_cost(seconds)
     print(f"  runner alone (hardware mode, devices on ptys in another process): "
           f"{split['cpu_pct']:.2f} % of one core over {split['wall_s']:.1f} s; "
           f"start-up (spawn to first heartbeat) {split['startup_s']:.2f} s; "
           f"peak RSS {split['rss_mb']:.1f} MB")
+    print(f"  the same with ranging.schedule: reply (~66 ranges/s): "
+          f"{reply['cpu_pct']:.2f} % of one core")
     print(f"  runner + simulator in one process (--sim --speed realtime): "
           f"{inproc['cpu_pct']:.2f} % of one core over {inproc['wall_s']:.1f} s")
     print(f"  {machine()}")
@@ -309,7 +315,8 @@ def main() -> int:
         print(f"  {'PASS' if ok else 'FAIL'}  {text}: {value}")
     for f in failures:
         print(f"  failed run: {f}")
-    print(json.dumps({"part1": agg, "split": split, "in_process": inproc}))
+    print(json.dumps({"part1": agg, "split": split, "split_reply": reply,
+                      "in_process": inproc}))
     return 0 if all(ok for _, ok, _ in bars) else 1
 
 

@@ -2,7 +2,8 @@
 # Relative paths are relative to this file. Every key is optional except devices.*.url.
 rover_id: 3                          # u16, announced in heartbeats
 site: /etc/rover-runner/site.yaml    # anchors (mm), the rover's radio id, the boundary
-control_hz: 50                       # executor / motor update rate
+control_hz: 50                       # executor / motor update rate: the loop wakes this often
+                                     # (the controller is tuned for 50; 25 Hz times out turns)
 
 devices:
   # UART1 (P9.24 TX, P9.26 RX): the P410 RCM, 115200 8N1 (thesis 5.1.2).
@@ -25,10 +26,27 @@ ranging:
   antenna_mode: 0          # 0 A, 1 B, 2 TX A / RX B, 3 TX B / RX A, + 0x80 toggle
   request_timeout_s: 0.1   # give up a RANGE_INFO after this
   check_node_id: true      # the radio must be the site's rover radio
+  # When the next range request goes out; the range rate against the runner's CPU:
+  #   tick  - one request per control cycle, read at the next one: <= control_hz ranges/s
+  #           (50/s) and ONE wake-up per cycle (the loop never waits on the RCM).
+  #   reply - a request as soon as each RANGE_INFO is in: the radio's full rate (~66/s at
+  #           PII 5, 115200 baud: ~15 ms per exchange), one more wake-up per range.
+  # Measured on the dev VM (2 vCPU, CPython 3.11; bench/missions.py Part 2, devices on ptys,
+  # 50 Hz control, PII 5, IMU 100 Hz, log on): tick 2.9-3.6 % of a core, reply 4.5-4.9 %
+  # (filter.engine filterpy: 4.8 / 6.6 %). --speed max: tick ~79x, reply ~67x real time.
+  # Accuracy (Part 1, 20 seeds x 5 missions): stop error median / p95 0.40 / 1.09 cm with
+  # tick, 0.36 / 0.92 cm with reply; turns p95 0.89 / 0.88 deg. Every wake-up costs ~80-100 us
+  # of CPU before any work (a C program: ~40 us; cold caches after the sleep), so the
+  # wake-up count and the code touched per wake decide the figure.
+  schedule: tick
 
 filter:
   kind: ekf                # ekf | thesis
   params: {}               # nav.ekf.EkfParams overrides, e.g. {gate_probability: 0.999}
+  # The EKF's arithmetic (the same filter, states equal to ~1e-15): float - plain Python
+  # floats, ~12 us per range; filterpy - filterpy's ExtendedKalmanFilter on numpy arrays,
+  # ~55 us per range, and ~1 s more start-up (filterpy imports scipy; more on a Cortex-A8).
+  engine: float
 
 control: {}                # nav.control.ControlParams overrides, e.g. {left_base_pct: 70}
 executor: {}               # nav.executor.ExecutorParams overrides

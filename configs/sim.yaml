@@ -14,8 +14,10 @@ link:
 ranging:
   policy: default              # nav.ranging.POLICIES: default, strict, thesis, legacy-firmware
   pii: 5
+  schedule: tick               # tick: one range per control cycle; reply: the radio's rate
 filter:
   kind: ekf                    # ekf (ours) or thesis (the thesis's KF on averaged fixes)
+  engine: float                # float (cheap) or filterpy (filterpy's EKF class, same filter)
 safety:
   watchdog_s: 0.2
   on_link_lost: continue

@@ -157,6 +157,7 @@ __all__ = [
     "build_frame",
     "decode_payload",
     "encode",
+    "encode_parts",
     "encode_payload",
     "frame_size",
     "is_host_to_rover",
@@ -264,6 +265,20 @@ def split_message(msg: Message, message_id: int) -> list[Message]:
     msg_type, payload = encode_payload(msg)
     if len(payload) <= MAX_PAYLOAD_BYTES:
         return [msg]
+    return _fragments(msg, msg_type, payload, message_id)
+
+
+def encode_parts(msg: Message, message_id: int) -> list[tuple[MsgType, bytes]]:
+    """``encode_payload`` of each message of ``split_message(msg, message_id)``, encoding
+    ``msg`` once (the same bytes and errors)."""
+    msg_type, payload = encode_payload(msg)
+    if len(payload) <= MAX_PAYLOAD_BYTES:
+        return [(msg_type, payload)]
+    return [encode_payload(f) for f in _fragments(msg, msg_type, payload, message_id)]
+
+
+def _fragments(msg: Message, msg_type: MsgType, payload: bytes,
+               message_id: int) -> list[Message]:
     if isinstance(msg, Fragment):
         raise LinkProtocolError("a Fragment cannot be fragmented")
     if not 0 <= message_id <= 0xFFFF:

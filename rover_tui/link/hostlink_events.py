@@ -27,8 +27,7 @@ from rover_tui.link.hostlink import (
     RoverHeartbeat,
     Telemetry,
     build_frame,
-    encode_payload,
-    split_message,
+    encode_parts,
 )
 from rover_tui.link.hostlink_auth import Direction, TagKey
 from rover_tui.link.hostlink_wire import SEQ_MAX
@@ -436,7 +435,7 @@ class Outbox:
         """Queue ``msg``; ``coalesce`` replaces a queued message of the same type (the
         newest telemetry or heartbeat is the only one worth sending)."""
         self._message_id = (self._message_id + 1) & 0xFFFF
-        parts = [encode_payload(m) for m in split_message(msg, self._message_id)]
+        parts = encode_parts(msg, self._message_id)  # encoded (and checked) once
         item = _Queued(type(msg), [(int(t), p) for t, p in parts], owner, priority)
         if coalesce:
             for i, q in enumerate(self._queue):
@@ -460,7 +459,7 @@ class Outbox:
         return len(self._queue)
 
     def drain(self, boot_id: int | None) -> list[bytes]:
-        if boot_id is None or self.next_seq is None:
+        if boot_id is None or self.next_seq is None or not self._queue:
             return []
         signer = self.tag_key.signer(self.direction, boot_id)
         frames: list[bytes] = []

@@ -92,6 +92,7 @@ __all__ = ["RoverEndpoint", "clip_utf8"]
 _SAFE_COMMANDS = frozenset({OperatorCommand.ESTOP, OperatorCommand.ABORT,
                             OperatorCommand.PAUSE})
 _BUSY_STATES = frozenset({RunState.RUNNING, RunState.PAUSED})
+_HOST_LINK_OK = int(TelemetryFlags.HOST_LINK_OK)
 _RefusalBuilder = Callable[[Reason, str], Message]
 
 
@@ -275,10 +276,17 @@ class RoverEndpoint:
     def send_telemetry(self, telemetry: Telemetry, now_s: float) -> None:
         """Queue telemetry (an unsent older one is replaced). Its state and plan id become
         the endpoint's status; HOST_LINK_OK is set from the endpoint's own view."""
-        flags = telemetry.flags & ~TelemetryFlags.HOST_LINK_OK
-        if self.link_ok(now_s):
-            flags |= TelemetryFlags.HOST_LINK_OK
-        msg = replace(telemetry, flags=TelemetryFlags(flags))
+        link_ok = self.link_ok(now_s)
+        flags = telemetry.flags
+        if type(flags) is TelemetryFlags:  # ints: IntFlag operations are slow
+            want = (int(flags) & ~_HOST_LINK_OK) | (_HOST_LINK_OK if link_ok else 0)
+            msg = telemetry if want == flags else \
+                replace(telemetry, flags=TelemetryFlags(want))
+        else:
+            f = flags & ~TelemetryFlags.HOST_LINK_OK
+            if link_ok:
+                f |= TelemetryFlags.HOST_LINK_OK
+            msg = replace(telemetry, flags=TelemetryFlags(f))
         self._out.put(msg, coalesce=True)
         self.set_status(telemetry.state, telemetry.plan_id)
 

@@ -33,6 +33,21 @@ from rover_tui.link.hostlink_wire import (
 )
 from rover_tui.nav.types import RunState
 
+# §4.3 Telemetry, 66 bytes: rover_time_ms u32, plan_id u32, state u8, flags u8, step_index
+# u16, step_count u16, x_mm i32, y_mm i32, vx_mm_s i16, vy_mm_s i16, cov (std x, y, vx, vy
+# as f16; rho xy, xvx, xvy, yvx, yvy, vxvy as i16), fix x_mm i32, y_mm i32, age_ms u16,
+# imu_yaw i16 cdeg, heading i16 cdeg, heading_std u16 cdeg, yaw_offset i16 cdeg, left i8,
+# right i8. Packed in one call when every value is plain and in range (``_wire_values``).
+_TELEMETRY_STRUCT = struct.Struct(">IIBBHHiihh4e6hiiHhhHhbb")
+# §4.3.2 AnchorRange, 33 bytes: anchor_id u32, age_ms u16, range_status u8,
+# measurement_type u8, prm/cre/fre and their errors u16 x 6, requester/responder LED flags,
+# noise, vpeak u16 x 4, predicted_mm u16, innovation_mm i16, verdict u8.
+_ANCHOR_RANGE_STRUCT = struct.Struct(">IHBB6H4HHhB")
+_F16_MAX: Final = 65504.0  # the largest finite IEEE half
+_F16 = struct.Struct(">e")
+_RUN_STATES: Final = {int(s): s for s in RunState}
+_VERDICTS: Final = {int(v): v for v in RangeVerdict}
+
 
 @dataclass(frozen=True, slots=True)
 class StateCovariance:
@@ -58,6 +73,8 @@ class StateCovariance:
     def from_matrix_m(cls, cov: Sequence[Sequence[float]]) -> StateCovariance:
         """From a 4x4 covariance in m and m/s (e.g. ``Estimate.cov``); correlations of a
         zero-variance axis are 0. Values are rounded to wire precision."""
+        if getattr(cov, "shape", None) == (4, 4) and hasattr(cov, "tolist"):
+            cov = cov.tolist()  # a 4x4 array as floats: element access without numpy
         if len(cov) != 4 or any(len(row) != 4 for row in cov):
             raise LinkProtocolError("StateCovariance: cov must be 4x4 (x, y, vx, vy)")
         var = [float(cov[i][i]) for i in range(4)]
@@ -75,7 +92,7 @@ class StateCovariance:
 
         def half(v_mm: float) -> float:
             try:
-                out: float = struct.unpack(">e", struct.pack(">e", v_mm))[0]
+                out: float = _F16.unpack(_F16.pack(v_mm))[0]
             except OverflowError:
                 out = math.inf
             return out
@@ -107,6 +124,21 @@ class StateCovariance:
             return s[a] * s[a] if a == b else r[(a, b)] * s[a] * s[b]
 
         return tuple((c(i, 0), c(i, 1), c(i, 2), c(i, 3)) for i in range(4))
+
+    def _wire_values(self) -> list[float | int] | None:
+        """The wire values (4 half-float stds, 6 i16 correlations) when every field is a
+        plain in-range number, else None (``_pack`` then checks field by field)."""
+        out: list[float | int] = []
+        for v in (self.std_x_mm, self.std_y_mm, self.std_vx_mm_s, self.std_vy_mm_s):
+            if (type(v) is not float and type(v) is not int) or not 0.0 <= v <= _F16_MAX:
+                return None
+            out.append(float(v))
+        for v in (self.rho_x_y, self.rho_x_vx, self.rho_x_vy, self.rho_y_vx, self.rho_y_vy,
+                  self.rho_vx_vy):
+            if (type(v) is not float and type(v) is not int) or not math.isfinite(v):
+                return None
+            out.append(round(max(-1.0, min(1.0, float(v))) * RHO_SCALE))
+        return out
 
     def _pack(self, w: Writer) -> None:
         w.f16_std("std_x_mm", self.std_x_mm)
@@ -166,7 +198,58 @@ class Telemetry:
     left_pwm_pct: int  # i8, -100..100
     right_pwm_pct: int
 
+    def _wire_values(self) -> list[float | int] | None:
+        """Every wire value in ``_TELEMETRY_STRUCT`` order when each field is a plain value
+        in range (the same conversions as ``_pack``), else None."""
+        cov = self.cov._wire_values() if type(self.cov) is StateCovariance else None
+        flags, state = self.flags, self.state
+        if (cov is None or type(state) is not RunState or type(flags) is not TelemetryFlags
+                or not 0 <= flags <= 0xFF):
+            return None
+        ints = (self.rover_time_ms, self.plan_id, self.step_index, self.step_count, self.x_mm,
+                self.y_mm, self.vx_mm_s, self.vy_mm_s, self.left_pwm_pct, self.right_pwm_pct)
+        for v in ints:
+            if type(v) is not int:
+                return None
+        t, plan, si, sc, x, y, vx, vy, left, right = ints
+        if not (0 <= t <= 0xFFFF_FFFF and 0 <= plan <= 0xFFFF_FFFF and 0 <= si <= 0xFFFF
+                and 0 <= sc <= 0xFFFF and -0x8000_0000 <= x <= 0x7FFF_FFFF
+                and -0x8000_0000 <= y <= 0x7FFF_FFFF and -0x8000 <= vx <= 0x7FFF
+                and -0x8000 <= vy <= 0x7FFF and -100 <= left <= 100 and -100 <= right <= 100):
+            return None
+        fix = self.fix
+        if fix is None:
+            fx, fy, fage = 0, 0, U16_NONE
+        else:
+            fx, fy, fage = fix.x_mm, fix.y_mm, fix.age_ms
+            if (type(fx) is not int or type(fy) is not int or type(fage) is not int
+                    or not -0x8000_0000 <= fx <= 0x7FFF_FFFF
+                    or not -0x8000_0000 <= fy <= 0x7FFF_FFFF or fage < 0):
+                return None
+            fage = min(fage, U16_NONE - 1)
+        angles: list[int] = []
+        for deg in (self.imu_yaw_deg, self.heading_deg, self.yaw_offset_deg):
+            if deg is None:
+                angles.append(I16_NONE)
+            elif (type(deg) is float or type(deg) is int) and -180.0 <= deg <= 180.0:
+                angles.append(round(deg * 100))
+            else:
+                return None
+        hs = self.heading_std_deg
+        if hs is None:
+            hstd = U16_NONE
+        elif (type(hs) is float or type(hs) is int) and hs >= 0:
+            hstd = min(U16_NONE - 1, round(min(hs, 1e6) * 100))
+        else:
+            return None
+        return [t, plan, int(state), int(flags), si, sc, x, y, vx, vy, *cov, fx, fy, fage,
+                angles[0], angles[1], hstd, angles[2], left, right]
+
     def _pack(self, w: Writer) -> None:
+        values = self._wire_values()
+        if values is not None:
+            w.raw(_TELEMETRY_STRUCT.pack(*values))
+            return
         w.u32("rover_time_ms", self.rover_time_ms)
         w.u32("plan_id", self.plan_id)
         w.enum("state", self.state, RunState)
@@ -205,7 +288,54 @@ class Telemetry:
         w.int_("b", "right_pwm_pct", self.right_pwm_pct, -100, 100)
 
     @classmethod
+    def _unpack_fast(cls, r: Reader) -> Telemetry | None:
+        """The whole payload in one ``unpack`` when it is complete and every value valid,
+        else None (``_unpack`` then reads field by field and names the problem)."""
+        v = r.peek_struct(_TELEMETRY_STRUCT)
+        if v is None:
+            return None
+        (t, plan, state_b, flags_b, si, sc, x, y, vx, vy, s0, s1, s2, s3, r0, r1, r2, r3, r4,
+         r5, fx, fy, fage, yaw, heading, hstd, offset, left, right) = v
+        state = _RUN_STATES.get(state_b)
+        stds = (s0, s1, s2, s3)
+        rhos = (r0, r1, r2, r3, r4, r5)
+        if (state is None or yaw == I16_NONE or any(math.isnan(s) or s < 0 for s in stds)
+                or any(abs(k) > RHO_SCALE for k in rhos)
+                or not (-18000 <= yaw <= 18000)
+                or not (heading == I16_NONE or -18000 <= heading <= 18000)
+                or not (offset == I16_NONE or -18000 <= offset <= 18000)
+                or not (-100 <= left <= 100 and -100 <= right <= 100)):
+            return None
+        r.skip(_TELEMETRY_STRUCT.size)
+        cov = StateCovariance(s0, s1, s2, s3, r0 / RHO_SCALE, r1 / RHO_SCALE,
+                              r2 / RHO_SCALE, r3 / RHO_SCALE, r4 / RHO_SCALE,
+                              r5 / RHO_SCALE)
+        return cls(
+            rover_time_ms=t,
+            plan_id=plan,
+            state=state,
+            flags=TelemetryFlags(flags_b),
+            step_index=si,
+            step_count=sc,
+            x_mm=x,
+            y_mm=y,
+            vx_mm_s=vx,
+            vy_mm_s=vy,
+            cov=cov,
+            fix=None if fage == U16_NONE else Fix(fx, fy, fage),
+            imu_yaw_deg=yaw / 100,
+            heading_deg=unpack_cdeg(heading),
+            heading_std_deg=None if hstd == U16_NONE else hstd / 100,
+            yaw_offset_deg=unpack_cdeg(offset),
+            left_pwm_pct=left,
+            right_pwm_pct=right,
+        )
+
+    @classmethod
     def _unpack(cls, r: Reader) -> Telemetry:
+        fast = cls._unpack_fast(r)
+        if fast is not None:
+            return fast
         rover_time_ms = r.u32("rover_time_ms")
         plan_id = r.u32("plan_id")
         state = r.enum("state", RunState)
@@ -283,6 +413,42 @@ class AnchorRange:
     innovation_mm: int | None  # measured minus predicted
     verdict: RangeVerdict
 
+    def _wire_bytes(self) -> bytes | None:
+        """The 33 bytes when every field is a plain in-range value (the same conversions
+        and saturations as ``_pack``), else None."""
+        ints = (self.anchor_id, self.age_ms, self.range_status, self.measurement_type,
+                self.prm_mm, self.cre_mm, self.fre_mm, self.prm_err_mm, self.cre_err_mm,
+                self.fre_err_mm, self.requester_led_flags, self.responder_led_flags,
+                self.noise, self.vpeak)
+        for v in ints:
+            if type(v) is not int:
+                return None
+        (aid, age, status, mtype, prm, cre, fre, prm_e, cre_e, fre_e, req, resp, noise,
+         vpeak) = ints
+        if not (0 <= aid <= 0xFFFF_FFFF and 0 <= status <= 0xFF and 0 <= mtype <= 0xFF
+                and 0 <= req <= 0xFFFF and 0 <= resp <= 0xFFFF and 0 <= noise <= 0xFFFF
+                and 0 <= vpeak <= 0xFFFF and type(self.verdict) is RangeVerdict):
+            return None
+        pred, inn = self.predicted_mm, self.innovation_mm
+        if pred is None:
+            pred = U16_NONE
+        elif type(pred) is int:
+            pred = saturate(pred, 0, _PREDICTED_MAX)
+        else:
+            return None
+        if inn is None:
+            inn = I16_NONE
+        elif type(inn) is int:
+            inn = saturate(inn, -_INNOVATION_MAX, _INNOVATION_MAX)
+        else:
+            return None
+        m = _RANGE_MM_MAX
+        return _ANCHOR_RANGE_STRUCT.pack(
+            aid, saturate(age, 0, 0xFFFF), status, mtype, saturate(prm, 0, m),
+            saturate(cre, 0, m), saturate(fre, 0, m), saturate(prm_e, 0, m),
+            saturate(cre_e, 0, m), saturate(fre_e, 0, m), req, resp, noise, vpeak, pred, inn,
+            int(self.verdict))
+
     def _pack(self, w: Writer) -> None:
         w.u32("anchor_id", self.anchor_id)
         for name in ("age_ms",):
@@ -310,6 +476,21 @@ class AnchorRange:
 
     @classmethod
     def _unpack(cls, r: Reader) -> AnchorRange:
+        v = r.peek_struct(_ANCHOR_RANGE_STRUCT)
+        verdict = None if v is None else _VERDICTS.get(v[16])
+        if v is not None and verdict is not None:
+            r.skip(_ANCHOR_RANGE_STRUCT.size)
+            (aid, age, status, mtype, prm, cre, fre, prm_e, cre_e, fre_e, req, resp, noise,
+             vpeak, pred, innov, _) = v
+            return cls(
+                anchor_id=aid, age_ms=age, range_status=status, measurement_type=mtype,
+                prm_mm=prm, cre_mm=cre, fre_mm=fre,
+                prm_err_mm=prm_e, cre_err_mm=cre_e, fre_err_mm=fre_e,
+                requester_led_flags=req, responder_led_flags=resp, noise=noise, vpeak=vpeak,
+                predicted_mm=None if pred == U16_NONE else pred,
+                innovation_mm=None if innov == I16_NONE else innov,
+                verdict=verdict,
+            )
         anchor_id = r.u32("anchor_id")
         age = r.u16("age_ms")
         status, mtype = r.u8("range_status"), r.u8("measurement_type")
@@ -346,6 +527,10 @@ class RangeBatch:
                 f"RangeBatch.ranges: {len(self.ranges)} entries, expected 1..{MAX_RANGES_PER_FRAME}"
             )
         w.u8("count", len(self.ranges))
+        fast = [e._wire_bytes() if type(e) is AnchorRange else None for e in self.ranges]
+        if None not in fast:
+            w.raw(b"".join(fast))  # type: ignore[arg-type]  # no None in the list
+            return
         for entry in self.ranges:
             if not isinstance(entry, AnchorRange):
                 raise LinkProtocolError(f"RangeBatch.ranges: {entry!r} is not an AnchorRange")

@@ -13,7 +13,7 @@ import math
 import struct
 from collections.abc import Callable
 from enum import IntEnum
-from typing import Final, TypeAlias, TypeVar
+from typing import Any, Final, TypeAlias, TypeVar
 
 from rover_tui.errors import LinkProtocolError, RoverError
 from rover_tui.link.framing import RejectReason
@@ -75,8 +75,21 @@ _E = TypeVar("_E", bound=IntEnum)
 ASCII_OK = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_.-+")
 
 
+_STRUCTS: dict[str, struct.Struct] = {f: struct.Struct(">" + f) for f in "BHIQbhi"}
+
+
+def packer(fmt: str) -> struct.Struct:
+    """A big-endian ``struct.Struct`` for ``fmt``, compiled once."""
+    st = _STRUCTS.get(fmt)
+    if st is None:
+        st = _STRUCTS[fmt] = struct.Struct(">" + fmt)
+    return st
+
+
 class Writer:
     """Builds a payload; every check raises ``LinkProtocolError`` naming the field."""
+
+    __slots__ = ("_msg", "_parts")
 
     def __init__(self, msg_name: str) -> None:
         self._msg = msg_name
@@ -85,12 +98,17 @@ class Writer:
     def _fail(self, field_name: str, problem: str) -> LinkProtocolError:
         return LinkProtocolError(f"{self._msg}.{field_name}: {problem}")
 
+    def raw(self, data: bytes) -> None:
+        """Bytes a message packed itself (a whole-message ``Struct``, values checked)."""
+        self._parts.append(data)
+
     def int_(self, fmt: str, field_name: str, value: int, lo: int, hi: int) -> None:
-        if isinstance(value, bool) or not isinstance(value, int):
+        # (``type(value) is not int`` first: the common case, an exact int, is one check)
+        if type(value) is not int and (isinstance(value, bool) or not isinstance(value, int)):
             raise self._fail(field_name, f"expected int, got {type(value).__name__}")
         if not lo <= value <= hi:
             raise self._fail(field_name, f"{value} outside [{lo}, {hi}]")
-        self._parts.append(struct.pack(">" + fmt, value))
+        self._parts.append(packer(fmt).pack(value))
 
     def u8(self, name: str, v: int) -> None:
         self.int_("B", name, v, 0, 0xFF)
@@ -176,10 +194,22 @@ class Writer:
 class Reader:
     """Reads a payload; a short payload is ``bad_length``, bad content ``bad_payload``."""
 
+    __slots__ = ("_data", "_msg", "_pos")
+
     def __init__(self, data: bytes, msg_name: str) -> None:
         self._data = data
         self._pos = 0
         self._msg = msg_name
+
+    def peek_struct(self, st: struct.Struct) -> tuple[Any, ...] | None:
+        """``st`` unpacked at the current position without consuming it, or None when the
+        payload is too short (a message's fast path; ``skip`` consumes on success)."""
+        if self._pos + st.size > len(self._data):
+            return None
+        return st.unpack_from(self._data, self._pos)
+
+    def skip(self, n: int) -> None:
+        self._pos += n
 
     def take(self, n: int, field_name: str) -> bytes:
         end = self._pos + n
@@ -193,34 +223,34 @@ class Reader:
         return out
 
     def unpack(self, fmt: str, field_name: str) -> tuple[object, ...]:
-        s = struct.Struct(">" + fmt)
+        s = packer(fmt)
         return s.unpack(self.take(s.size, field_name))
 
     def u8(self, name: str) -> int:
         return self.take(1, name)[0]
 
     def u16(self, name: str) -> int:
-        v: int = struct.unpack(">H", self.take(2, name))[0]
+        v: int = _STRUCTS["H"].unpack(self.take(2, name))[0]
         return v
 
     def u32(self, name: str) -> int:
-        v: int = struct.unpack(">I", self.take(4, name))[0]
+        v: int = _STRUCTS["I"].unpack(self.take(4, name))[0]
         return v
 
     def u64(self, name: str) -> int:
-        v: int = struct.unpack(">Q", self.take(8, name))[0]
+        v: int = _STRUCTS["Q"].unpack(self.take(8, name))[0]
         return v
 
     def i8(self, name: str) -> int:
-        v: int = struct.unpack(">b", self.take(1, name))[0]
+        v: int = _STRUCTS["b"].unpack(self.take(1, name))[0]
         return v
 
     def i16(self, name: str) -> int:
-        v: int = struct.unpack(">h", self.take(2, name))[0]
+        v: int = _STRUCTS["h"].unpack(self.take(2, name))[0]
         return v
 
     def i32(self, name: str) -> int:
-        v: int = struct.unpack(">i", self.take(4, name))[0]
+        v: int = _STRUCTS["i"].unpack(self.take(4, name))[0]
         return v
 
     def f64(self, name: str) -> float:

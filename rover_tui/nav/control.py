@@ -332,6 +332,7 @@ class LineFollower:
     def __init__(self, params: ControlParams, trim: float = 0.0) -> None:
         self.params = params
         self.trim = trim
+        self._bands: dict[float, tuple[float, float, float, float, float, float]] = {}
 
     def update(
         self,
@@ -349,7 +350,10 @@ class LineFollower:
         lag_distance = max(0.0, diag.along_speed_m_s) * p.stop_lag_s
         if diag.along_remaining_m <= lag_distance:
             return LineOutput(STOP, diag, True, max(0.0, -diag.along_remaining_m))
-        l_lo, l_base, l_hi, r_lo, r_base, r_hi = _band(p, leg.speed_m_s)
+        band = self._bands.get(leg.speed_m_s)  # a pure function of (params, speed): memoised
+        if band is None:
+            band = self._bands[leg.speed_m_s] = _band(p, leg.speed_m_s)
+        l_lo, l_base, l_hi, r_lo, r_base, r_hi = band
         differential = p.heading_gain_per_rad * diag.heading_error_rad + self.trim
         # Positive differential turns CCW: slow the left, speed up the right, each by the
         # same fraction of its base so both wheel speeds change alike.

@@ -88,11 +88,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from rover_tui.errors import ConfigError, Issue
 from rover_tui.nav.ekf_steps import (
@@ -106,20 +106,33 @@ from rover_tui.nav.ekf_steps import (
     EkfParams,
     FloatArray,
     MotionMode,
+    MotionTerms,
     RangeInnovation,
     Reason,
     SpeedTarget,
+    Sym4,
+    Vec4,
     bootstrap_yaw_offset,
     ekf_predict,
     ekf_update_range,
+    matrix_from_sym,
     mean_pct,
+    motion_constants,
+    motion_matrices,
     motion_mode,
     motion_step,
+    motion_terms,
+    predict_sym,
     range_model,
+    range_update_sym,
     rejected_innovation,
     state_estimate,
+    state_estimate_sym,
+    sym_from_matrix,
     zupt_needed,
+    zupt_needed_sym,
     zupt_update,
+    zupt_update_sym,
 )
 from rover_tui.nav.geometry import wrap_angle
 from rover_tui.nav.site import Site
@@ -127,12 +140,13 @@ from rover_tui.nav.trilateration import LocateResult
 from rover_tui.nav.types import STOP, Estimate, WheelCommand
 
 __all__ = [
-    "RangeEkf",
-    "AnchorSpec",
     "DIM_X",
-    "EkfParams",
+    "ENGINES",
     "IV",
+    "AnchorSpec",
+    "EkfParams",
     "MotionMode",
+    "RangeEkf",
     "RangeInnovation",
     "Reason",
     "SpeedTarget",
@@ -150,6 +164,9 @@ __all__ = [
 # -- the filter -----------------------------------------------------------------------------
 
 
+_STOPPED_TARGET = SpeedTarget(0.0, 0.0)  # relax to standstill
+
+
 @dataclass(frozen=True, slots=True)
 class _Drive:
     """What the motion model remembers about the wheels (replaced, never mutated)."""
@@ -157,7 +174,7 @@ class _Drive:
     command: WheelCommand = STOP
     mode: MotionMode = MotionMode.STOPPED
     since_s: float = 0.0  # when the current mode / speed target began
-    target: SpeedTarget = SpeedTarget(0.0, 0.0)
+    target: SpeedTarget = _STOPPED_TARGET
     gain_m_s_per_pct: float | None = None  # learnt PWM -> speed
     pct_at_target: float = 0.0
 
@@ -173,16 +190,121 @@ class _Bootstrap:
     n: int = 0
 
 
-class _FilterpyEkf(ExtendedKalmanFilter):  # type: ignore[misc]  # filterpy is untyped
-    """filterpy's EKF with the state prediction supplied by the caller.
+ENGINES = ("float", "filterpy")
+"""Where x and P live and which code does the matrix algebra (same equations, see
+``ekf_steps``): "float" on Python floats (``*_sym`` steps, ~5x cheaper per range), or
+"filterpy": filterpy's ``ExtendedKalmanFilter`` ``predict`` / ``update`` on numpy arrays."""
+
+_FILTERPY_CLASS: type | None = None
+
+
+def _filterpy_class() -> type:
+    """filterpy's EKF with the state prediction supplied by the caller (imported on first
+    use: filterpy imports scipy.stats, a second of start-up the float engine does not need).
 
     filterpy's ``predict`` computes ``x = F x + B u``; its docstring says to override
     ``predict_x`` when the motion is nonlinear. Here ``u`` *is* f(x), computed by
-    ``motion_step`` together with F (the Jacobian) and Q, so P = F P F' + Q is filterpy's.
+    ``motion_terms`` together with F (the Jacobian) and Q, so P = F P F' + Q is filterpy's.
     """
+    global _FILTERPY_CLASS
+    if _FILTERPY_CLASS is None:
+        from filterpy.kalman import ExtendedKalmanFilter
 
-    def predict_x(self, u: FloatArray) -> None:
-        self.x = u.reshape(DIM_X, 1)
+        class FilterpyEkf(ExtendedKalmanFilter):  # type: ignore[misc]  # filterpy is untyped
+            def predict_x(self, u: FloatArray) -> None:
+                self.x = u.reshape(DIM_X, 1)
+
+        _FILTERPY_CLASS = FilterpyEkf
+    return _FILTERPY_CLASS
+
+
+_P0: Sym4 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+
+
+class _FloatCore:
+    """x and P as Python floats; P symmetric by construction (its upper triangle)."""
+
+    __slots__ = ("P", "x")
+
+    def __init__(self) -> None:
+        self.x: Vec4 = (0.0, 0.0, 0.0, 0.0)
+        self.P: Sym4 = _P0
+
+    def get(self) -> tuple[Vec4, Sym4]:
+        return self.x, self.P
+
+    def set(self, x: Vec4, P: Sym4) -> None:
+        self.x, self.P = x, P
+
+    def predict(self, m: MotionTerms) -> None:
+        self.x, self.P = m.x, predict_sym(self.P, m)  # (1), (2)
+
+    def update_range(self, range_m: float, h: float, hx: float, hy: float, R: float) -> None:
+        self.x, self.P = range_update_sym(self.x, self.P, hx, hy, range_m - h, R)
+
+    def zupt(self, sigma_m_s: float) -> None:
+        self.x, self.P = zupt_update_sym(self.x, self.P, sigma_m_s)
+
+    def set_offset(self, delta_rad: float, var_rad2: float) -> None:
+        """delta := ``delta_rad`` with variance ``var_rad2``, uncorrelated."""
+        x0, x1, x2, _ = self.x
+        p00, p01, p02, _, p11, p12, _, p22, _, _ = self.P
+        self.x = (x0, x1, x2, delta_rad)
+        self.P = (p00, p01, p02, 0.0, p11, p12, 0.0, p22, 0.0, var_rad2)
+
+    def inflate(self, position_m2: float, speed_m2_s2: float) -> None:
+        """Add to the position variances (both) and the speed variance."""
+        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self.P
+        self.P = (p00 + position_m2, p01, p02, p03, p11 + position_m2, p12, p13,
+                  p22 + speed_m2_s2, p23, p33)
+
+
+class _FilterpyCore:
+    """x and P inside filterpy's ``ExtendedKalmanFilter``; its ``predict`` and ``update``."""
+
+    __slots__ = ("ekf",)
+
+    def __init__(self) -> None:
+        self.ekf: Any = _filterpy_class()(dim_x=DIM_X, dim_z=1)
+
+    def get(self) -> tuple[Vec4, Sym4]:
+        x0, x1, x2, x3 = self.ekf.x.ravel().tolist()
+        return (x0, x1, x2, x3), sym_from_matrix(self.ekf.P)
+
+    def set(self, x: Vec4, P: Sym4) -> None:
+        self.ekf.x = np.array(x, dtype=np.float64).reshape(DIM_X, 1)
+        self.ekf.P = matrix_from_sym(P)
+
+    def predict(self, m: MotionTerms) -> None:
+        self.ekf.F, self.ekf.Q = motion_matrices(m)
+        self.ekf.predict(u=np.array(m.x))  # P = F P F' + Q (filterpy)
+
+    def update_range(self, range_m: float, h: float, hx: float, hy: float, R: float) -> None:
+        H = np.array([[hx, hy, 0.0, 0.0]])
+        self.ekf.update(
+            np.array([[range_m]]), lambda _x: H, lambda _x: np.array([[h]]), R=np.array([[R]])
+        )
+
+    def zupt(self, sigma_m_s: float) -> None:
+        xz, self.ekf.P = zupt_update(self.ekf.x.reshape(DIM_X), self.ekf.P, sigma_m_s)
+        self.ekf.x = xz.reshape(DIM_X, 1)
+
+    def set_offset(self, delta_rad: float, var_rad2: float) -> None:
+        P = np.asarray(self.ekf.P, dtype=np.float64).copy()
+        P[ID, :] = 0.0
+        P[:, ID] = 0.0
+        P[ID, ID] = var_rad2
+        xs = np.asarray(self.ekf.x, dtype=np.float64).reshape(DIM_X).copy()
+        xs[ID] = delta_rad
+        self.ekf.x = xs.reshape(DIM_X, 1)
+        self.ekf.P = P
+
+    def inflate(self, position_m2: float, speed_m2_s2: float) -> None:
+        P = self.ekf.P.copy()
+        P[IX, IX] += position_m2
+        P[IY, IY] += position_m2
+        P[IV, IV] += speed_m2_s2
+        self.ekf.P = P
 
 
 AnchorSpec = Site | Mapping[int, tuple[float, float, float]]
@@ -193,6 +315,7 @@ class RangeEkf:
 
     Feed it ``add_imu_yaw`` (every sample, cheap), ``set_wheels`` (on every change), and
     ``update_range`` (every range, in the order they arrive). ``initialize`` first.
+    ``engine``: one of ``ENGINES`` (the same filter; "float" is the cheap one).
     """
 
     # IMU samples kept ahead of the filter time (2.5 s at 100 Hz). If ranges stop for longer,
@@ -205,9 +328,16 @@ class RangeEkf:
         anchors: AnchorSpec,
         params: EkfParams | None = None,
         rover_antenna_height_m: float | None = None,
+        *,
+        engine: str = "float",
     ) -> None:
         """``anchors``: a Site (heights from it) or ``{id: (x_m, y_m, z_m)}`` with
         ``rover_antenna_height_m`` (default 0)."""
+        if engine not in ENGINES:
+            raise ConfigError(
+                Issue(f"expected one of {', '.join(ENGINES)}; got {engine!r}", field="engine")
+            )
+        self.engine = engine
         self.params = params if params is not None else EkfParams()
         self.anchors: dict[int, tuple[float, float, float]] = {}
         if isinstance(anchors, Mapping):
@@ -225,7 +355,10 @@ class RangeEkf:
         if not self.anchors:
             raise ConfigError(Issue("a range EKF needs at least one anchor", field="anchors"))
         self._gate_nis = self.params.gate_nis
-        self._ekf = _FilterpyEkf(dim_x=DIM_X, dim_z=1)
+        self._motion = motion_constants(self.params)  # squared once
+        self._core: _FloatCore | _FilterpyCore = (
+            _FloatCore() if engine == "float" else _FilterpyCore()
+        )
         self._t_s: float | None = None
         self._heading_known = False
         self._drive = _Drive()
@@ -250,11 +383,15 @@ class RangeEkf:
     @property
     def x(self) -> FloatArray:
         """A copy of the state [x_m, y_m, v_m_s, delta_rad]."""
-        return np.asarray(self._ekf.x, dtype=np.float64).reshape(DIM_X).copy()
+        if isinstance(self._core, _FilterpyCore):
+            return np.asarray(self._core.ekf.x, dtype=np.float64).reshape(DIM_X).copy()
+        return np.array(self._core.x, dtype=np.float64)
 
     @property
     def P(self) -> FloatArray:
-        return np.asarray(self._ekf.P, dtype=np.float64).copy()
+        if isinstance(self._core, _FilterpyCore):
+            return np.asarray(self._core.ekf.P, dtype=np.float64).copy()
+        return matrix_from_sym(self._core.P)
 
     @property
     def heading_known(self) -> bool:
@@ -285,7 +422,7 @@ class RangeEkf:
         self._last_wheels = wheels
         if self._t_s is None or t_s <= self._t_s:
             t_apply = self._t_s if self._t_s is not None else t_s
-            self._drive = self._switch(self._drive, wheels, t_apply, self.x)
+            self._drive = self._switch(self._drive, wheels, t_apply, self._core.get()[0])
         else:
             self._wheels.append((t_s, wheels))
 
@@ -334,8 +471,7 @@ class RangeEkf:
             delta = 0.0
             P[ID, ID] = math.pi**2 / 3.0  # uniform on the circle
             self._heading_known = False
-        self._ekf.x = np.array([[x_m], [y_m], [0.0], [delta]])
-        self._ekf.P = P
+        self._core.set((float(x_m), float(y_m), 0.0, delta), sym_from_matrix(P))
         self._t_s = t_s
         self._boot = None
         self._drive = replace(self._drive, since_s=t_s)
@@ -377,7 +513,9 @@ class RangeEkf:
     def _latest_yaw(self) -> float | None:
         return self._imu[-1][1] if self._imu else self._yaw_ref
 
-    def _switch(self, drive: _Drive, wheels: WheelCommand, t_s: float, x: FloatArray) -> _Drive:
+    def _switch(
+        self, drive: _Drive, wheels: WheelCommand, t_s: float, x: Sequence[float] | FloatArray
+    ) -> _Drive:
         """The drive state after the command changes to ``wheels`` at ``t_s``."""
         p = self.params
         mode = motion_mode(wheels)
@@ -392,14 +530,19 @@ class RangeEkf:
             learnt = float(x[IV]) / drive.pct_at_target
             if learnt > 0.0:
                 gain = learnt
+        # (_Drive(...) spelled out rather than dataclasses.replace: this runs at every
+        # wheel command change, i.e. every control tick while driving.)
         if mode is not MotionMode.DRIVING:
             if mode is drive.mode:
-                return replace(drive, command=wheels, gain_m_s_per_pct=gain)
-            return _Drive(wheels, mode, t_s, SpeedTarget(0.0, 0.0), gain, 0.0)
+                return _Drive(wheels, mode, drive.since_s, drive.target, gain,
+                              drive.pct_at_target)
+            return _Drive(wheels, mode, t_s, _STOPPED_TARGET, gain, 0.0)
         if drive.mode is MotionMode.DRIVING and abs(pct - drive.pct_at_target) <= (
             p.speed_change_fraction * abs(drive.pct_at_target)
         ):
-            return replace(drive, command=wheels)  # a steering tweak, not a new speed
+            # a steering tweak, not a new speed
+            return _Drive(wheels, drive.mode, drive.since_s, drive.target,
+                          drive.gain_m_s_per_pct, drive.pct_at_target)
         if gain is None:
             vt = math.copysign(p.nominal_speed_m_s, pct)
             var = p.nominal_speed_std_m_s**2
@@ -409,7 +552,7 @@ class RangeEkf:
         return _Drive(wheels, mode, t_s, SpeedTarget(vt, var), gain, pct)
 
     def _segments(
-        self, t_from: float, t_to: float, drive: _Drive, x: FloatArray
+        self, t_from: float, t_to: float, drive: _Drive, x: Sequence[float] | FloatArray
     ) -> tuple[list[tuple[float, float, _Drive]], _Drive]:
         """Split (t_from, t_to] at buffered command changes: [(start, end, drive)], final drive."""
         if not self._wheels or self._wheels[0][0] > t_to:
@@ -475,33 +618,30 @@ class RangeEkf:
         """Predict the filter to ``t_s`` through buffered wheel changes and IMU samples."""
         assert self._t_s is not None
         p = self.params
-        ekf = self._ekf
-        x = ekf.x.reshape(DIM_X)  # a view: read only here
+        core = self._core
+        x, P = core.get()
         segments, final = self._segments(self._t_s, t_s, self._drive, x)
         for t0, t1, drive in segments:
             dir_imu, _ = self._direction(t0, t1, self._yaw_ref)
             target = self._active_target(drive, t0)
-            x_new, F, Q = motion_step(x, t1 - t0, dir_imu, target, p, self._heading_known)
-            ekf.F = F
-            ekf.Q = Q
-            ekf.predict(u=x_new)  # P = F P F' + Q (filterpy)
-            x = ekf.x.reshape(DIM_X)
-            if self._zupt_due(drive, t1) and zupt_needed(x, ekf.P, p.zupt_sigma_m_s):
-                xz, ekf.P = zupt_update(x, ekf.P, p.zupt_sigma_m_s)
-                ekf.x = xz.reshape(DIM_X, 1)
-                x = xz
+            m = motion_terms(x, t1 - t0, dir_imu, target, self._motion, self._heading_known)
+            core.predict(m)
+            x, P = core.get()
+            if self._zupt_due(drive, t1) and zupt_needed_sym(x, P, p.zupt_sigma_m_s):
+                core.zupt(p.zupt_sigma_m_s)
+                x, P = core.get()
             while self._imu and self._imu[0][0] <= t1:
                 self._yaw_ref_t, self._yaw_ref = self._imu.popleft()
             if not self._heading_known:
-                self._bootstrap_step(drive, x.copy(), dir_imu)
-                x = ekf.x.reshape(DIM_X)
+                self._bootstrap_step(drive, x, P, dir_imu)
+                x, P = core.get()
         while self._wheels and self._wheels[0][0] <= t_s:
             self._wheels.pop(0)
         self._drive = final
         self._t_s = t_s
 
     def _bootstrap_step(
-        self, drive: _Drive, x: FloatArray, dir_imu: tuple[float, float, int]
+        self, drive: _Drive, x: Vec4, P: Sym4, dir_imu: tuple[float, float, int]
     ) -> None:
         """While delta is unknown: set it from one straight DRIVING segment's track."""
         p = self.params
@@ -510,25 +650,18 @@ class RangeEkf:
             self._boot = None
             return
         if self._boot is None:
-            self._boot = _Bootstrap(float(x[IX]), float(x[IY]))
+            self._boot = _Bootstrap(x[IX], x[IY])
             return
         b = self._boot
         b = _Bootstrap(b.x_m, b.y_m, b.sum_cos + c * n, b.sum_sin + s * n, b.n + n)
         self._boot = b
-        dx, dy = float(x[IX]) - b.x_m, float(x[IY]) - b.y_m
+        dx, dy = x[IX] - b.x_m, x[IY] - b.y_m
         dist = math.hypot(dx, dy)
         if dist < p.bootstrap_distance_m or b.n == 0:
             return
         delta = bootstrap_yaw_offset(dx, dy, b.sum_cos, b.sum_sin)
-        P = self.P
-        sigma = max(p.min_bootstrap_std_rad, math.sqrt(2.0 * (P[IX, IX] + P[IY, IY])) / dist)
-        P[ID, :] = 0.0
-        P[:, ID] = 0.0
-        P[ID, ID] = sigma * sigma
-        xs = self.x
-        xs[ID] = delta
-        self._ekf.x = xs.reshape(DIM_X, 1)
-        self._ekf.P = P
+        sigma = max(p.min_bootstrap_std_rad, math.sqrt(2.0 * (P[0] + P[4])) / dist)
+        self._core.set_offset(delta, sigma * sigma)
         self._heading_known = True
         self._boot = None
 
@@ -557,24 +690,26 @@ class RangeEkf:
         R = sigma * sigma
         if t_s > self._t_s:
             self._propagate(t_s)
-        elif t_s < self._t_s:
+        x, P = self._core.get()
+        if t_s < self._t_s:
             late = self._t_s - t_s
-            v = float(self._ekf.x[IV, 0])
-            R += (v * late) ** 2 + float(self._ekf.P[IV, IV]) * late * late
-        x = self._ekf.x.reshape(DIM_X)
-        P = self._ekf.P
-        h, H = range_model(x, anchor)
+            v = x[IV]
+            R += (v * late) ** 2 + P[7] * late * late  # P[7]: P_vv
+        # h(x) and H = [hx, hy, 0, 0] (range_model, on floats)
+        dx = x[IX] - anchor[0]
+        dy = x[IY] - anchor[1]
+        h = math.sqrt(dx * dx + dy * dy + anchor[2] * anchor[2])
         if h <= 0.0:
             return rejected_innovation(Reason.INVALID, anchor_id, t_s, range_m, sigma)
-        hx, hy = float(H[IX]), float(H[IY])  # H = [hx, hy, 0, 0]
-        (pxx, pxy), (_, pyy) = P[:2, :2].tolist()
+        hx, hy = dx / h, dy / h
+        pxx, pxy, pyy = P[0], P[1], P[4]
         HPHt = hx * hx * pxx + 2.0 * hx * hy * pxy + hy * hy * pyy
         S = HPHt + R
         y = range_m - h
         nis = y * y / S
         if late > p.late_window_s:
             return rejected_innovation(Reason.STALE, anchor_id, t_s, range_m, sigma, h, S, late)
-        pos_std = math.sqrt(max(float(P[IX, IX]), float(P[IY, IY])))
+        pos_std = math.sqrt(max(pxx, pyy))
         if pos_std > p.gate_open_position_std_m:
             reason = Reason.GATE_OPEN
         elif nis <= self._gate_nis:
@@ -584,14 +719,11 @@ class RangeEkf:
             streaks = sum(n >= p.gate_reset_streak for n in self._rejections.values())
             if 2 * streaks > len(self.anchors):
                 # Everything disagrees: the filter is lost. Inflate P until this is 1 sigma.
-                hxy2 = float(H[IX] ** 2 + H[IY] ** 2)
+                hxy2 = hx**2 + hy**2
                 grow = max(0.0, y * y - S) / max(hxy2, 1e-12)
-                P_new = P.copy()
-                P_new[IX, IX] += grow
-                P_new[IY, IY] += grow
-                P_new[IV, IV] += p.nominal_speed_std_m_s**2
-                self._ekf.P = P_new
-                HPHt = float(H @ P_new @ H)
+                self._core.inflate(grow, p.nominal_speed_std_m_s**2)
+                _, Pn = self._core.get()
+                HPHt = hx * hx * Pn[0] + 2.0 * hx * hy * Pn[1] + hy * hy * Pn[4]
                 S = HPHt + R
                 reason = Reason.GATE_RESET
             elif self._rejections[anchor_id] >= p.gate_reopen_count:
@@ -600,12 +732,7 @@ class RangeEkf:
                 reason = Reason.GATE_REOPENED
             else:
                 return rejected_innovation(Reason.GATE, anchor_id, t_s, range_m, sigma, h, S, late)
-        self._ekf.update(
-            np.array([[range_m]]),
-            lambda _x: H.reshape(1, DIM_X),
-            lambda _x: np.array([[h]]),
-            R=np.array([[R]]),
-        )
+        self._core.update_range(range_m, h, hx, hy, R)
         if reason is Reason.GATE_RESET:
             self._rejections = dict.fromkeys(self._rejections, 0)
         self._rejections[anchor_id] = 0
@@ -621,6 +748,32 @@ class RangeEkf:
         is moved back along the velocity and P is left as is."""
         if self._t_s is None:
             raise ConfigError(Issue("RangeEkf.estimate before initialize"))
+        if isinstance(self._core, _FilterpyCore):
+            return self._estimate_arrays(now_s, imu_yaw_rad)
+        p = self.params
+        x, P = self._core.get()
+        extra = (now_s, imu_yaw_rad) if imu_yaw_rad is not None else None
+        yaw_now = imu_yaw_rad if imu_yaw_rad is not None else self._latest_yaw()
+        if now_s > self._t_s:
+            ref = self._yaw_ref
+            segments, _ = self._segments(self._t_s, now_s, self._drive, x)
+            for t0, t1, drive in segments:
+                dir_imu, last = self._direction(t0, t1, ref, extra)
+                ref = last if last is not None else ref
+                target = self._active_target(drive, t0)
+                m = motion_terms(x, t1 - t0, dir_imu, target, self._motion, self._heading_known)
+                x, P = m.x, predict_sym(P, m)
+                if self._zupt_due(drive, t1) and zupt_needed_sym(x, P, p.zupt_sigma_m_s):
+                    x, P = zupt_update_sym(x, P, p.zupt_sigma_m_s)
+        elif now_s < self._t_s and self._heading_known and yaw_now is not None:
+            back = (self._t_s - now_s) * x[IV]
+            psi = yaw_now + x[ID]
+            x = (x[IX] - back * math.cos(psi), x[IY] - back * math.sin(psi), x[IV], x[ID])
+        return state_estimate_sym(now_s, x, P, yaw_now, p, self._heading_known)
+
+    def _estimate_arrays(self, now_s: float, imu_yaw_rad: float | None) -> Estimate:
+        """``estimate`` with the array steps (the filterpy engine: as it always was)."""
+        assert self._t_s is not None
         p = self.params
         x, P = self.x, self.P
         extra = (now_s, imu_yaw_rad) if imu_yaw_rad is not None else None

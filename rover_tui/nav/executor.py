@@ -227,6 +227,7 @@ class MissionExecutor:
         self._overshoot_m = 0.0
         self._turn: TurnController | None = None
         self._follower = LineFollower(self.control)
+        self._timeouts: dict[int, float] = {}  # timeout_s per leg of the plan, by id
         self._line_diag: LineDiagnostics | None = None
         self._turn_diag: TurnDiagnostics | None = None
         self._last_cmd = STOP
@@ -275,6 +276,7 @@ class MissionExecutor:
                 f"plan id 0x{plan_id:08x} does not match the plan (0x{expected:08x})"
             )
         self._plan, self._plan_id = plan, plan_id
+        self._timeouts.clear()  # ids of legs the executor no longer holds may be reused
         self._clear_run()
         self._fault = self._fault_reason = None
         self._state = RunState.LOADED
@@ -567,7 +569,9 @@ class MissionExecutor:
             if stale is not None:
                 return self._fault_now(t_s, stale[0], stale[1], events)
             elapsed = self._elapsed(t_s)
-            limit = self.timeout_s(leg)
+            limit = self._timeouts.get(id(leg))  # legs are frozen and live in the plan
+            if limit is None:
+                limit = self._timeouts[id(leg)] = self.timeout_s(leg)
             if elapsed > limit:
                 return self._fault_now(
                     t_s,

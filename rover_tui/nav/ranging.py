@@ -336,6 +336,13 @@ _SOURCE_FIELDS = {
 }
 
 _NAN = float("nan")
+_NO_FLAGS: frozenset[str] = frozenset()
+
+
+def _reject(anchor_id: int, flags: set[str], reason: str, range_m: float = _NAN,
+            sigma_m: float = _NAN) -> RangeAssessment:
+    return RangeAssessment(anchor_id, False, range_m, sigma_m, reason, frozenset(flags))
+_ACTION_FLAGS = frozenset({"nlos", "long_rise", "snr_low", "saturated"})  # flags with a rule
 
 
 def assess(
@@ -368,16 +375,14 @@ def assess(
     if status & STATUS_OUT_OF_BOUNDS:
         flags.add("out_of_bounds")
 
-    def reject(reason: str, range_m: float = _NAN, sigma_m: float = _NAN) -> RangeAssessment:
-        return RangeAssessment(anchor_id, False, range_m, sigma_m, reason, frozenset(flags))
-
     if status not in policy.accept_statuses:
-        return reject(f"status {status} {status_text(status)}")
+        return _reject(anchor_id, flags, f"status {status} {status_text(status)}")
     src = policy.source
     if src is RangeSource.PRM and status & (STATUS_CRE_ONLY | STATUS_OUT_OF_BOUNDS):
-        return reject(f"status {status} {status_text(status)}: no PRM")
+        return _reject(anchor_id, flags, f"status {status} {status_text(status)}: no PRM")
     if not reading.measurement_type & src.value:
-        return reject(f"{src.name} not valid (measurement type 0x{reading.measurement_type:02x})")
+        return _reject(anchor_id, flags, f"{src.name} not valid "
+                       f"(measurement type 0x{reading.measurement_type:02x})")
 
     range_field, err_field = _SOURCE_FIELDS[src]
     raw_mm = float(getattr(reading, range_field))
@@ -388,28 +393,33 @@ def assess(
     sigma_m = max(policy.sigma_floor_mm, policy.sigma_err_scale * err_mm) / 1000.0
 
     if policy.max_err_mm is not None and err_mm > policy.max_err_mm:
-        return reject(
+        return _reject(anchor_id, flags, 
             f"error estimate {err_mm:.0f} mm > {policy.max_err_mm:.0f} mm", range_m, sigma_m
         )
-    checks: list[tuple[str, FlagAction, str]] = [
-        ("nlos", policy.nlos, "NLOS flag"),
-        ("long_rise", policy.long_rise, f"channel rise {reading.noise} > {policy.channel_rise_max}"),
-        ("snr_low", policy.snr_low, "SNR low flag"),
-    ]
-    if src in policy.saturation_sources:
-        checks.insert(1, ("saturated", policy.saturation, f"saturated ({src.name})"))
-    for flag, rule, text in checks:
-        if flag not in flags:
-            continue
-        if rule.action == "reject":
-            return reject(text, range_m, sigma_m)
-        if rule.action == "inflate":
-            variance_factor *= rule.variance_factor
+    if not flags.isdisjoint(_ACTION_FLAGS):  # most readings carry none of them
+        checks: list[tuple[str, FlagAction, str]] = [
+            ("nlos", policy.nlos, "NLOS flag"),
+            ("long_rise", policy.long_rise,
+             f"channel rise {reading.noise} > {policy.channel_rise_max}"),
+            ("snr_low", policy.snr_low, "SNR low flag"),
+        ]
+        if src in policy.saturation_sources:
+            checks.insert(1, ("saturated", policy.saturation, f"saturated ({src.name})"))
+        for flag, rule, text in checks:
+            if flag not in flags:
+                continue
+            if rule.action == "reject":
+                return _reject(anchor_id, flags, text, range_m, sigma_m)
+            if rule.action == "inflate":
+                variance_factor *= rule.variance_factor
     if range_m < 0.0:
         # A bias larger than the range: a calibration error, not a measurement.
-        return reject(f"negative range {range_m * 1000:.0f} mm after bias {bias_mm:.0f} mm")
-    sigma_m *= math.sqrt(variance_factor)
-    return RangeAssessment(anchor_id, True, range_m, sigma_m, "ok", frozenset(flags))
+        return _reject(anchor_id, flags, f"negative range {range_m * 1000:.0f} mm after "
+                       f"bias {bias_mm:.0f} mm")
+    if variance_factor != 1.0:
+        sigma_m *= math.sqrt(variance_factor)
+    return RangeAssessment(anchor_id, True, range_m, sigma_m, "ok",
+                           frozenset(flags) if flags else _NO_FLAGS)
 
 
 @dataclass(frozen=True, slots=True)

@@ -3,7 +3,8 @@
     rover-runner --config FILE                       run on the rover's hardware
     rover-runner --sim --mission FILE [--site FILE] [--sim-config FILE] [--seed N]
                  [--config FILE] [--log FILE] [--speed max|realtime|X]
-    rover-runner --sim [--serve tcp|pty] [--host H] [--port N] [--key-file FILE] ...
+    rover-runner --sim [--serve tcp|pty] [--host H] [--port N] [--key-file FILE]
+                 [--start X_CM,Y_CM,HEADING_DEG] ...
     rover-runner --replay LOG
 
 With ``--mission`` the simulated rover uploads the mission to itself over the link (the
@@ -16,7 +17,9 @@ did not complete; 2 for bad arguments, files or config (one line per problem, no
 
 Without ``--mission`` it serves its host link (transparent XBee stream) on a local TCP
 port or a pseudo-terminal, printing ``host link: URL`` first, and runs in real time until
-SIGTERM or SIGINT (motors stop, log closed, exit 0).
+SIGTERM or SIGINT (motors stop, log closed, exit 0). A host that connects gets a heartbeat
+at once. ``--start`` places the simulated rover (e.g. at a mission's start, so it can be
+started at once); it overrides the sim config's ``start``.
 
 This module imports the simulator only for ``--sim`` and never the UI (Textual, Rich), so
 the rover's start-up stays light.
@@ -56,6 +59,20 @@ def _speed(text: str) -> float:
     return value
 
 
+def _start(text: str) -> Any:
+    """X_CM,Y_CM,HEADING_DEG -> Pose2D (as rover-sim's --start)."""
+    from rover_tui.nav.types import Pose2D
+
+    try:
+        x_cm, y_cm, heading_deg = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected X_CM,Y_CM,HEADING_DEG (e.g. 0,100,90); got {text!r}") from None
+    if not all(math.isfinite(v) for v in (x_cm, y_cm, heading_deg)):
+        raise argparse.ArgumentTypeError(f"expected finite numbers; got {text!r}")
+    return Pose2D(x_cm / 100.0, y_cm / 100.0, math.radians(heading_deg))
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="The headless rover program.")
     mode = p.add_argument_group("mode")
@@ -77,6 +94,9 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--port", type=int, default=0, help="TCP port (0: any free port)")
     sim.add_argument("--key-file", help="link key file (default: the config's, else "
                                         "configs/dev-link.key when serving)")
+    sim.add_argument("--start", type=_start, metavar="X_CM,Y_CM,HEADING_DEG",
+                     help="where the simulated rover starts when serving (default: the sim "
+                          "config's start)")
     return p
 
 
@@ -218,6 +238,9 @@ def _sim(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, path=Path(args.log)))
     log_path = cfg.log.path
     if args.mission:
+        if args.start is not None:
+            return _fail("--start is for serving: with --mission the rover starts at the "
+                         "mission's start")
         mission = load_mission(args.mission, site)
         key = _key(args.key_file or cfg.link.key_file, required=False)
         speed = None if args.speed is None or math.isinf(args.speed) else args.speed
@@ -252,7 +275,8 @@ def _sim_serve(cfg: Any, site: Any, sim: Any, key: bytes, log_path: Path | None,
     port: TcpHostPort | PtyHostPort
     port = PtyHostPort() if args.serve == "pty" else TcpHostPort(args.host, args.port)
     try:
-        run = build(site, sim, cfg, key=key, log_path=log_path, speed=speed, host_port=port)
+        run = build(site, sim, cfg, key=key, log_path=log_path, speed=speed, host_port=port,
+                    start=args.start)
         _on_signals(run.loop.stop)
         print(f"host link: {port.url}", flush=True)
         print(f"{PROG}: simulated rover {cfg.link.rover_id} serving in "

@@ -16,8 +16,8 @@ Example (``configs/beaglebone.yaml`` has every key with a comment)::
       imu:  {url: /dev/ttyO4, baud: 115200, rate_hz: 100}   # UART4
       xbee: {url: /dev/ttyO5, baud: 115200, mode: transparent}   # UART5
     link: {key_file: dev-link.key, telemetry_hz: 10, ranges_hz: 5}
-    ranging: {policy: default, pii: 5}
-    filter: {kind: ekf, params: {gate_probability: 0.999}}
+    ranging: {policy: default, pii: 5, schedule: tick}          # or reply: ~66 ranges/s
+    filter: {kind: ekf, engine: float, params: {gate_probability: 0.999}}
     safety: {watchdog_s: 0.2, on_link_lost: continue}
     motors: {driver: sysfs, sysfs_root: /, period_ns: 50000}
     log: {path: /var/lib/rover-runner/run.jsonl}
@@ -35,7 +35,7 @@ import yaml
 from rover_tui.errors import ConfigError, Issue
 from rover_tui.link.xbee import FrameFamily
 from rover_tui.nav.control import ControlParams
-from rover_tui.nav.ekf import EkfParams
+from rover_tui.nav.ekf import ENGINES, EkfParams
 from rover_tui.nav.executor import ExecutorParams
 from rover_tui.nav.ranging import POLICIES
 from rover_tui.rover.yaml_walk import Reader, Walker, section
@@ -43,6 +43,7 @@ from rover_tui.rover.yaml_walk import Reader, Walker, section
 FILTER_KINDS = ("ekf", "thesis")
 XBEE_MODES = {"transparent": 0, "api1": 1, "api2": 2}
 LINK_LOST_ACTIONS = ("continue", "pause")
+RANGING_SCHEDULES = ("tick", "reply")
 MOTOR_DRIVERS = ("sysfs", "none")
 ANTENNA_MODES = (0, 1, 2, 3, 0x80, 0x81, 0x82, 0x83)
 PII_VALUES = tuple(range(4, 11))
@@ -104,6 +105,11 @@ class RangingConfig:
     """A RANGE_INFO not seen this long after its request is given up (a lost reply)."""
     check_node_id: bool = True
     """Bring-up fails when the radio's node id is not the site's rover radio id."""
+    schedule: str = "tick"
+    """When the next range request goes out (``rover.rcm_session``): ``tick``, once per
+    control cycle (at most ``control_hz`` ranges/s; the loop wakes once per cycle), or
+    ``reply``, as soon as a RANGE_INFO is in (the radio's full rate, ~66/s at PII 5; one
+    more wake-up per range). See configs/beaglebone.yaml for the CPU cost of each."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,6 +117,11 @@ class FilterConfig:
     kind: str = "ekf"
     params: tuple[tuple[str, float], ...] = ()
     """``EkfParams`` field overrides (kind ekf only)."""
+    engine: str = "float"
+    """How the EKF does its algebra (``nav.ekf.ENGINES``; the same filter, equal to ~1e-15):
+    ``float`` (plain Python floats, ~12 us per range) or ``filterpy`` (filterpy's
+    ``ExtendedKalmanFilter`` on numpy arrays, ~55 us per range, and ~1 s more start-up:
+    filterpy imports scipy)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -280,17 +291,19 @@ def parse_config(text: str, filename: str = "<string>") -> RoverConfig:
     ranging = section(r, m, "ranging", {
         "policy": ("choice", tuple(POLICIES)), "pii": ("int", (4, 10)),
         "antenna_mode": ("int", (0, 0x83)), "request_timeout_s": ("num", (0.01, 5.0)),
-        "check_node_id": ("bool", None)})
+        "check_node_id": ("bool", None), "schedule": ("choice", RANGING_SCHEDULES)})
     if ranging.get("antenna_mode", 0) not in ANTENNA_MODES:
         w.issue(f"expected one of {', '.join(map(hex, ANTENNA_MODES))}", m["ranging"][1],
                 "ranging.antenna_mode")
         ranging.pop("antenna_mode")
     kw["ranging"] = RangingConfig(**ranging)
     if "filter" in m:
-        fm = w.mapping(m["filter"][1], "filter", ("kind", "params"))
+        fm = w.mapping(m["filter"][1], "filter", ("kind", "params", "engine"))
         fkw: dict[str, Any] = {}
         if "kind" in fm:
             fkw["kind"] = w.string(fm["kind"][1], "filter.kind", FILTER_KINDS) or "ekf"
+        if "engine" in fm:
+            fkw["engine"] = w.string(fm["engine"][1], "filter.engine", ENGINES) or "float"
         if "params" in fm:
             items = w.overrides(fm["params"][1], "filter.params", _fields(EkfParams))
             fkw["params"] = _check_overrides(w, EkfParams, items, "filter.params")

@@ -15,15 +15,21 @@ Contract for a loop:
 * ``port_opened(name, now_s)`` / ``port_lost(name, now_s, detail)`` when a device port
   opens or fails ("rcm", "imu"; the host port needs neither);
 * ``receive(name, data, t_s)`` for every read, then ``take_writes()`` and write them at once
-  (the next range request goes out as soon as a RANGE_INFO is in), and apply ``wheels``:
-  an e-stop read from the host takes effect before the next tick;
-* ``tick(now_s)`` every control period, then ``take_writes()`` and apply ``wheels``;
+  (with ``ranging.schedule: reply`` the next range request goes out as soon as a
+  RANGE_INFO is in), and apply ``wheels``: an e-stop read from the host takes effect
+  before the next tick;
+* every control period: read the ports, ``poll_devices(now_s)`` and write at once (with
+  ``schedule: tick`` that is when the next range request goes out), then ``tick(now_s)``,
+  ``take_writes()`` and apply ``wheels``;
 * wake up no later than ``next_deadline_s()`` (device timeouts);
 * ``motor_watchdog_tripped(now_s)`` if the motor driver's watchdog cut the motors;
+* ``host_connected(now_s)`` when a served host port accepts a client (a heartbeat at once);
 * ``close(now_s, reason)`` at the end (motors STOP, log closed).
 """
 
 from __future__ import annotations
+
+import math
 
 from rover_tui.link.hostlink import LogLevel, Reason
 from rover_tui.link.hostlink_session import (
@@ -86,7 +92,7 @@ def nav_settings(config: RoverConfig, site: Site) -> NavSettings:
     kind = config.filter.kind
     policy = config.ranging.policy or ("thesis" if kind == "thesis" else "default")
     return NavSettings(site, kind, policy, config.filter.params, config.control,
-                       config.executor)
+                       config.executor, filter_engine=config.filter.engine)
 
 
 class RoverCore:
@@ -104,7 +110,7 @@ class RoverCore:
         self.rcm = RcmSession(site.anchor_ids, site.rover_radio_id, pii=r.pii,
                               antenna_mode=r.antenna_mode, baud=config.rcm.baud,
                               check_node_id=r.check_node_id,
-                              request_timeout_s=r.request_timeout_s)
+                              request_timeout_s=r.request_timeout_s, schedule=r.schedule)
         self.imu = ImuSession(rate_hz=config.imu.rate_hz, baud=config.imu.baud)
         x = config.xbee
         radio = make_radio_adapter(x.api_mode, x.family, x.dest_addr)
@@ -135,6 +141,7 @@ class RoverCore:
         self._fix_t_s = -1e9
         self.now_s = start_s
         self._last_status: tuple[RunState, int] | None = None
+        self._polled_s = -math.inf  # time of the last poll_devices
 
     # -- ports -------------------------------------------------------------------------------
     def port_opened(self, port: str, now_s: float) -> None:
@@ -188,6 +195,27 @@ class RoverCore:
         """Device timers only (between ticks, at ``next_deadline_s``)."""
         self._after_input(now_s)
 
+    def poll_devices(self, now_s: float) -> None:
+        """The start of a control cycle, after the ports were read: device timers and the
+        tick's range request (``schedule: tick``), queued for ``take_writes`` at once."""
+        self.now_s = max(self.now_s, now_s)
+        rcm = self.rcm
+        rcm.poll(now_s)
+        rcm.tick(now_s)
+        self.imu.poll(now_s)
+        self._polled_s = now_s  # tick(now_s) need not poll again
+        for port, session in (("rcm", rcm), ("imu", self.imu)):
+            data = session.take_output()
+            if data:
+                self._writes[port].append(data)
+
+    def host_connected(self, now_s: float) -> None:
+        """A host just connected (a served port accepted a client): a heartbeat at once, so
+        it need not wait up to a heartbeat interval to see the rover."""
+        self.now_s = max(self.now_s, now_s)
+        self.host.endpoint.send_heartbeat(now_s)
+        self._collect(now_s)
+
     def take_writes(self) -> list[tuple[str, bytes]]:
         out: list[tuple[str, bytes]] = []
         for p, chunks in self._writes.items():
@@ -219,8 +247,10 @@ class RoverCore:
     # -- control cycle -----------------------------------------------------------------------
     def tick(self, now_s: float) -> WheelCommand:
         self.now_s = max(self.now_s, now_s)
-        self.rcm.poll(now_s)
-        self.imu.poll(now_s)
+        if self._polled_s != now_s:
+            self.rcm.poll(now_s)
+            self.rcm.tick(now_s)
+            self.imu.poll(now_s)
         for ev in self.host.endpoint.poll(now_s):
             self._on_host_event(ev, now_s)
         self._fuse_ranges()
@@ -268,7 +298,8 @@ class RoverCore:
                 position_valid=self.position_valid(now_s),
                 imu_ok=self.imu.fresh(now_s, IMU_OK_AGE_S),
                 rcm_ok=self.rcm_ok(now_s),
-                motors_enabled=self.motors_ok and ex.state is RunState.RUNNING)
+                motors_enabled=self.motors_ok and ex.state is RunState.RUNNING,
+                host_link_ok=ep.link_ok(now_s))
             ep.send_telemetry(build_telemetry(
                 rover_time_ms=ep.rover_time_ms(now_s), plan_id=ex.plan_id or 0,
                 snapshot=ex.snapshot(), estimate=self.nav.estimate, fix=fix,

@@ -131,6 +131,7 @@ class _Channel:
         self.forward: bool | None = None
         self._duty_fd = -1
         self._value_fd = -1
+        self._lengths: dict[int, int] = {}  # fd -> length of its content (fake trees)
 
     def write(self, path: Path, text: str) -> None:
         try:
@@ -146,8 +147,11 @@ class _Channel:
     def rewrite(self, fd: int, text: str) -> None:
         data = text.encode("ascii")
         os.pwrite(fd, data, 0)
-        if self.truncate:
+        # A plain file keeps what was beyond a shorter write: cut it (only then, so a tick
+        # that changes "30000" to "31000" costs one system call, not two).
+        if self.truncate and len(data) < self._lengths.get(fd, len(data) + 1):
             os.ftruncate(fd, len(data))
+        self._lengths[fd] = len(data)
 
     def setup(self, period_ns: int) -> None:
         if not self.pwm.is_dir():

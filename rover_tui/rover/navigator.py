@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from operator import attrgetter
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,7 +43,6 @@ from rover_tui.nav.executor import (
     MissionExecutor,
     SensorHealth,
 )
-from rover_tui.nav.kf_thesis import ThesisPipeline
 from rover_tui.nav.mission import decode_plan, plan_path
 from rover_tui.nav.mission import plan_id as mission_plan_id
 from rover_tui.nav.ranging import POLICIES, RangeAssessment, RangeReading, assess
@@ -52,6 +51,9 @@ from rover_tui.nav.trilateration import LocateResult, SiteLocator
 from rover_tui.nav.types import STOP, Estimate, OperatorCommand, Pose2D, RunState, WheelCommand
 from rover_tui.rover.config import kwargs
 from rover_tui.rover.runlog import RAW_FIELDS, RunLog
+
+if TYPE_CHECKING:
+    from rover_tui.nav.kf_thesis import ThesisPipeline
 
 START_AGREEMENT_M = 0.3  # a range within this of the plan start's: the rover is there
 START_PRIOR_STD_M = 0.1  # position std when the filter starts at the plan's start
@@ -72,6 +74,9 @@ class NavSettings:
     executor: tuple[tuple[str, float], ...] = ()
     init_window_s: float = 0.5
     max_suspect_fixes: int = 10
+    filter_engine: str = "float"
+    """``nav.ekf.ENGINES``: the EKF's arithmetic (the same filter; logs before the option
+    existed were made with "filterpy", which ``from_json`` assumes when it is missing)."""
 
     def to_json(self) -> dict[str, Any]:
         s = self.site
@@ -85,6 +90,7 @@ class NavSettings:
             "control": [list(p) for p in self.control],
             "executor": [list(p) for p in self.executor],
             "init_window_s": self.init_window_s, "max_suspect_fixes": self.max_suspect_fixes,
+            "filter_engine": self.filter_engine,
         }
 
     @classmethod
@@ -99,7 +105,7 @@ class NavSettings:
 
         return cls(site, d["filter_kind"], d["policy"], pairs("filter_params"),
                    pairs("control"), pairs("executor"), d["init_window_s"],
-                   d["max_suspect_fixes"])
+                   d["max_suspect_fixes"], d.get("filter_engine", "filterpy"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,9 +151,13 @@ class Navigator:
         self.ekf: RangeEkf | None = None
         self.thesis: ThesisPipeline | None = None
         if settings.filter_kind == "thesis":
+            # Imported here: filterpy (and its scipy.stats) only for the thesis filter.
+            from rover_tui.nav.kf_thesis import ThesisPipeline
+
             self.thesis = ThesisPipeline(self.site, policy=self.policy)
         else:
-            self.ekf = RangeEkf(self.site, EkfParams(**kwargs(settings.filter_params)))
+            self.ekf = RangeEkf(self.site, EkfParams(**kwargs(settings.filter_params)),
+                                engine=settings.filter_engine)
         self._locator = SiteLocator(self.site)
         self._init = _Init()
         # Every anchor of a 3- or 4-anchor site; any 4 of a larger one (some may be far).
@@ -359,7 +369,9 @@ def estimate_row(est: Estimate | None) -> tuple[float, ...] | None:
     if est is None:
         return None
     nan = math.nan
-    sx, sy = est.position_std_m
+    cov = est.cov
+    # Estimate.position_std_m, with math.sqrt (correctly rounded, as numpy's: the same bits)
+    sx, sy = math.sqrt(float(cov[0, 0])), math.sqrt(float(cov[1, 1]))
     return (est.x_m, est.y_m, est.vx_m_s, est.vy_m_s,
             nan if est.heading_rad is None else est.heading_rad,
             nan if est.yaw_offset_rad is None else est.yaw_offset_rad, sx, sy)

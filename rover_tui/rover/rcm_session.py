@@ -11,11 +11,21 @@ the configuration back. Each request waits ``reply_timeout_s`` and is retried
 after ``retry_s``, so a dead or wrong radio never hangs the runner.
 
 Ranging: one conversation at a time, anchors in site order, round robin. Each RANGE_INFO
-whose msg id is the pending request's is a measurement, and the next request goes out at
-once; INFOs with another id (promiscuous, or late answers to a request given up) are
-ignored. A RANGE_CONFIRM with a failure status means no INFO will come: the next request
-goes out after ``busy_backoff_s``. A request whose INFO has not come ``request_timeout_s``
-after it was sent is given up, so a lost reply never stalls ranging.
+whose msg id is the pending request's is a measurement; INFOs with another id
+(promiscuous, or late answers to a request given up) are ignored. When the next request
+goes out is the ``schedule``:
+
+* ``"reply"``: at once, from the ``feed`` that read the INFO (the radio's full rate, ~66
+  ranges/s at PII 5 and 115200 baud; the loop must read the RCM as soon as an INFO can be
+  complete, ``quiet_until_s``, so it wakes up once per range);
+* ``"tick"``: from ``tick(now_s)``, which the loop calls once per control cycle: at most
+  one range per tick, read at the next tick (the loop never waits on the RCM: one wake-up
+  per control cycle).
+
+A RANGE_CONFIRM with a failure status means no INFO will come: the next request goes out
+after ``busy_backoff_s`` (at the next tick at the earliest). A request whose INFO has not
+come ``request_timeout_s`` after it was sent is given up, so a lost reply never stalls
+ranging.
 
 Measurement time. A range describes the antenna distance during its conversation, which
 starts when the request's last byte reaches the radio and lasts ``stopwatch_ms`` (the
@@ -57,6 +67,7 @@ RANGE_INFO_FRAME_BYTES = 58  # A5 A5, u16 length, 52-byte payload, CRC (§1.4)
 _DEFAULT_ANTENNA = 0xFF  # requests: use the configured antenna mode
 RANGE_ID_BASE = 0x8000  # ranging msg ids: 0x8001.. (bring-up uses 1..0x7FFF)
 RANGE_ID_CYCLE = 1024
+SCHEDULES = ("reply", "tick")
 
 
 class RcmState(Enum):
@@ -103,9 +114,14 @@ class RcmSession:
     def __init__(self, anchors: tuple[int, ...], node_id: int, *, pii: int = 5,
                  antenna_mode: int = 0, baud: int = 115200, check_node_id: bool = True,
                  request_timeout_s: float = 0.1, reply_timeout_s: float = 0.3,
-                 retries: int = 4, retry_s: float = 2.0, busy_backoff_s: float = 0.005) -> None:
+                 retries: int = 4, retry_s: float = 2.0, busy_backoff_s: float = 0.005,
+                 schedule: str = "reply") -> None:
         if not anchors:
             raise ValueError("ranging needs at least one anchor")
+        if schedule not in SCHEDULES:
+            raise ValueError(f"schedule must be one of {SCHEDULES}; got {schedule!r}")
+        self.schedule = schedule
+        self._on_reply = schedule == "reply"
         self.anchors = anchors
         self.node_id = node_id
         self.pii = pii
@@ -141,6 +157,9 @@ class RcmSession:
         self._due_s: float | None = None  # next request when no conversation is pending
         self._last_failure = ""
         self._range_seq = 0
+        # A multiple of the anchor count: msg id and anchor advance together, so the
+        # (msg id, anchor) pairs repeat every cycle and the request cache always hits.
+        self._id_cycle = max(len(anchors), RANGE_ID_CYCLE - RANGE_ID_CYCLE % len(anchors))
         self._request_cache: dict[tuple[int, int], bytes] = {}
 
     # -- port ----------------------------------------------------------------------------
@@ -174,7 +193,7 @@ class RcmSession:
         if self.state is RcmState.RANGING:
             if self._pending_id is not None:
                 return self._sent_s + self.request_timeout_s
-            return self._due_s
+            return self._due_s if self._on_reply else None  # tick: the next tick sends it
         return None
 
     def quiet_until_s(self) -> float:
@@ -189,14 +208,14 @@ class RcmSession:
     def feed(self, data: bytes, t_s: float) -> list[RangeSample]:
         samples: list[RangeSample] = []
         for item in self._decoder.feed(data):
-            if isinstance(item, BadFrame):
-                self.stats.bad_frames += 1
-            elif isinstance(item, RangeInfo):
+            if isinstance(item, RangeInfo):  # the usual two first: INFO and its CONFIRM
                 s = self._on_info(item, t_s)
                 if s is not None:
                     samples.append(s)
             elif isinstance(item, RangeConfirm):
                 self._on_confirm(item, t_s)
+            elif isinstance(item, BadFrame):
+                self.stats.bad_frames += 1
             elif isinstance(item, GetConfigConfirm):
                 self._on_get_config(item, t_s)
             elif isinstance(item, SetConfigConfirm):
@@ -219,12 +238,24 @@ class RcmSession:
             self.start(now_s)
         elif st is RcmState.RANGING:
             if self._pending_id is not None:
-                if now_s - self._sent_s > self.request_timeout_s:
+                # The very expression next_deadline_s returns: a loop woken at that
+                # deadline must see it expired (else it would wake again at the same time).
+                if now_s >= self._sent_s + self.request_timeout_s:
                     self.stats.lost_replies += 1
                     self._pending_id = None
-                    self._request_next(now_s)
-            elif self._due_s is not None and now_s >= self._due_s:
+                    if self._on_reply:
+                        self._request_next(now_s)
+            elif self._on_reply and self._due_s is not None and now_s >= self._due_s:
                 self._request_next(now_s)
+
+    def tick(self, now_s: float) -> None:
+        """A control cycle (``schedule="tick"``): the next request, unless one is pending
+        (or backing off after a failed confirm). No-op for ``"reply"``."""
+        if self._on_reply or self.state is not RcmState.RANGING:
+            return
+        self.poll(now_s)
+        if self._pending_id is None and (self._due_s is None or now_s >= self._due_s):
+            self._request_next(now_s)
 
     # -- bring-up ----------------------------------------------------------------------------
     def _new_id(self) -> int:
@@ -292,15 +323,16 @@ class RcmSession:
             * self.byte_s
         self.events.append(DeviceEvent(t_s, "rcm", "READY", f"RCM node {self.node_id} ranging "
                                        f"{len(self.anchors)} anchors at PII {self.pii}"))
-        self._request_next(t_s)
+        if self._on_reply:
+            self._request_next(t_s)
 
     # -- ranging -----------------------------------------------------------------------------
     def _request_next(self, now_s: float) -> None:
         anchor = self.anchors[self._next_anchor]
         self._next_anchor = (self._next_anchor + 1) % len(self.anchors)
-        # Ranging msg ids cycle through RANGE_ID_CYCLE values (4 s of conversations at
+        # Ranging msg ids cycle through ~RANGE_ID_CYCLE values (4 s of conversations at
         # PII 4: far longer than any late INFO), so the request bytes can be cached.
-        self._range_seq = self._range_seq % RANGE_ID_CYCLE + 1
+        self._range_seq = self._range_seq % self._id_cycle + 1
         msg_id = RANGE_ID_BASE + self._range_seq
         self._pending_id, self._pending_anchor, self._sent_s = msg_id, anchor, now_s
         self._due_s = None
@@ -330,5 +362,6 @@ class RcmSession:
                      t_s - RANGE_INFO_FRAME_BYTES * self.byte_s)
         self.stats.ranges += 1
         self._pending_id = None
-        self._request_next(t_s)
+        if self._on_reply:
+            self._request_next(t_s)
         return RangeSample(t_meas, t_s, info)

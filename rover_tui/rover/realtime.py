@@ -2,17 +2,31 @@
 
 This module owns the hardware loop: it drives a ``RoverCore`` with ``time.monotonic()``,
 the device ports (``link.transport.PolledLink``: re-opened after an unplug on the loop's
-clock) and a ``MotorDriver``. One thread, no busy waiting:
+clock) and a ``MotorDriver``. One thread, no busy waiting, and as few wake-ups as the
+ranging schedule allows, because on a small ARM (and on a VM) every wake-up costs more
+than the work it does: the caches are cold after a sleep.
 
-* ``select()`` on the RCM and host-link descriptors, with a timeout to the next control
-  tick (or the core's next device timeout, or a port's reconnect time);
-* while a range conversation is running the RCM is not waited on before the earliest time
-  its RANGE_INFO can be complete (``RcmSession.quiet_until_s``), so the confirm and the
-  INFO are read in one wake-up;
-* the IMU (100 Hz) is read once per tick, its samples carry their own time (SampleTimeFine);
-* the host link is read whenever it has bytes and at every tick, so an e-stop takes effect
-  at once, at worst within one control cycle;
-* ports without a descriptor (``loop://``) are polled every ``poll_s``.
+Every control tick (``control_hz``) the loop reads the devices without waiting (the RCM,
+the IMU, whose samples carry their own time, and a host link without a descriptor; one
+with a descriptor is read whenever it has bytes), lets the RCM session
+send its next request (written at once: its send time is the range's time base), ticks
+the core (filter, executor, telemetry) and writes the motors. Between ticks it sleeps in
+``select()`` until the next tick, the core's next device timeout or a port's reconnect
+time, woken early only by:
+
+* the host link, whenever it has bytes, so an e-stop takes effect at once (at worst
+  within one control cycle);
+* the RCM, with ``ranging.schedule: reply`` only: not before the earliest time the pending
+  RANGE_INFO can be complete (``RcmSession.quiet_until_s``), so the confirm and the INFO
+  are read in one wake-up and the next request goes out at once (the radio's full rate,
+  one more wake-up per range). With ``schedule: tick`` the RCM is read at ticks only: one
+  wake-up per control cycle.
+
+Reads and writes go straight to the port's descriptor (``os.read`` / ``os.write``, which
+is all pyserial does on POSIX, without its extra ``select()`` per call); anything
+unusual (no descriptor, a blocking descriptor, an error, end of file, a short write) goes
+through the ``PolledLink``, which then reports and handles the failure. Ports without a
+descriptor (``loop://``) are polled every ``poll_s``.
 
 After every read and every tick the core's writes go out and its wheel command is applied
 (``set`` every tick feeds the motor driver's watchdog). ``stop()`` (e.g. from a signal
@@ -21,6 +35,7 @@ handler) ends the loop within a tick; ``run`` then stops the motors and closes t
 
 from __future__ import annotations
 
+import os
 import select
 import time
 from collections.abc import Callable, Mapping
@@ -29,6 +44,72 @@ from typing import Any
 from rover_tui.link.transport import LinkState, PolledLink
 from rover_tui.rover.core import RoverCore
 from rover_tui.rover.motors import MotorDriver
+
+READ_CHUNK = 4096
+
+
+class _FastPort:
+    """Direct descriptor I/O for one port, falling back to the port's own methods.
+
+    The descriptor is looked up again whenever the port may have changed (a PolledLink
+    re-opened after a loss counts ``opens``), and used only while it is non-blocking."""
+
+    __slots__ = ("_fd", "_key", "port")
+
+    def __init__(self, port: Any) -> None:
+        self.port = port
+        self._key: object = None
+        self._fd: int | None = None
+
+    def fd(self) -> int | None:
+        port = self.port
+        key: object = (port.opens, port.state) if isinstance(port, PolledLink) \
+            else port.fileno()
+        if key != self._key:
+            self._key = key
+            fd = port.fileno()
+            try:
+                self._fd = fd if fd is not None and not os.get_blocking(fd) else None
+            except OSError:
+                self._fd = None
+        return self._fd
+
+    def read(self) -> bytes:
+        fd = self.fd()
+        if fd is None:
+            data: bytes = self.port.read_available()
+            return data
+        chunks: list[bytes] = []
+        while True:
+            try:
+                data = os.read(fd, READ_CHUNK)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                chunks.append(self.port.read_available())  # the link sees the failure
+                break
+            if not data:
+                chunks.append(self.port.read_available())  # end of file: the same
+                break
+            chunks.append(data)
+            if len(data) < READ_CHUNK:
+                break
+        return chunks[0] if len(chunks) == 1 else b"".join(chunks)
+
+    def write(self, data: bytes) -> None:
+        fd = self.fd()
+        if fd is not None:
+            try:
+                n = os.write(fd, data)
+            except (BlockingIOError, InterruptedError):
+                n = 0
+            except OSError:
+                n = -1
+            if n == len(data):
+                return
+            if n > 0:
+                data = data[n:]
+        self.port.write(data)  # the rest, with the port's write timeout and loss handling
 
 
 class RealtimeLoop:
@@ -40,12 +121,14 @@ class RealtimeLoop:
                  sleep_fn: Callable[[float], None] = time.sleep) -> None:
         self.core = core
         self.ports = dict(ports)
+        self._io = {name: _FastPort(port) for name, port in self.ports.items()}
         self.motors = motors
         self.period_s = 1.0 / control_hz
         self.clock = clock
         self.poll_s = poll_s
         self.select_fn = select_fn  # injectable, so a test can drive the loop on a
         self.sleep_fn = sleep_fn  # virtual clock
+        self.on_reply = core.rcm.schedule == "reply"
         self.ticks = 0
         self.wakeups = 0
         self.late_ticks = 0
@@ -68,18 +151,19 @@ class RealtimeLoop:
 
     def _write(self) -> None:
         for name, data in self.core.take_writes():
-            port = self.ports.get(name)
-            if port is not None:
-                port.write(data)
+            io = self._io.get(name)
+            if io is not None:
+                io.write(data)
 
-    def _read(self, name: str) -> None:
-        port = self.ports.get(name)
-        if port is None:
-            return
-        data = port.read_available()
+    def _read(self, name: str) -> bool:
+        io = self._io.get(name)
+        if io is None:
+            return False
+        data = io.read()
         if data:
             self.core.receive(name, data, self.clock())
-            self._write()
+            return True
+        return False
 
     def _apply_wheels(self, now_s: float) -> None:
         self.motors.set(self.core.wheels, now_s)
@@ -87,36 +171,48 @@ class RealtimeLoop:
             self._tripped = False
             self.core.motor_watchdog_cleared(now_s)
 
+    def _tick(self, now: float) -> None:
+        core = self.core
+        self._read("rcm")
+        self._read("imu")
+        host = self._io.get("host")
+        if host is not None and host.fd() is None:
+            self._read("host")  # polled; one with a descriptor is read as soon as it has bytes
+        now = self.clock()  # after the reads: the request's send time is a range's time base
+        core.poll_devices(now)  # the next range request: out before the tick's work
+        self._write()
+        core.tick(now)
+        self._write()
+        self.ticks += 1
+        self._apply_wheels(now)
+        if self.motors.check_watchdog(now) and not self._tripped:
+            self._tripped = True
+            core.motor_watchdog_tripped(now)
+
     def run(self, until: Callable[[], bool] | None = None) -> None:
         """Run until ``stop()`` (or ``until()`` is true); always leaves the motors off."""
         core = self.core
         next_tick = self.clock()
+        links = [p for p in self.ports.values() if isinstance(p, PolledLink)]
+        others = [p for p in self.ports.values() if not isinstance(p, PolledLink)]
         try:
             while not self._stop and not (until is not None and until()):
                 now = self.clock()
                 waits: list[float] = [next_tick]
-                for port in self.ports.values():
-                    if isinstance(port, PolledLink):
-                        w = port.service(now)
+                for link in links:
+                    if link.state is not LinkState.OPEN:  # open, or re-open on its backoff
+                        w = link.service(now)
                         if w is not None:
                             waits.append(now + w)
-                    else:
-                        port.service()
+                for port in others:
+                    port.service()
                 self._write()
                 if now >= next_tick:
-                    self._read("imu")
-                    self._read("host")
-                    core.tick(now)
-                    self._write()
-                    self.ticks += 1
+                    self._tick(now)
                     next_tick += self.period_s
                     if next_tick <= now:  # late (a stall): restart the grid, no catch-up burst
                         self.late_ticks += 1
                         next_tick = now + self.period_s
-                    self._apply_wheels(now)
-                    if self.motors.check_watchdog(now) and not self._tripped:
-                        self._tripped = True
-                        core.motor_watchdog_tripped(now)
                     continue
                 deadline = core.next_deadline_s()
                 if deadline is not None:
@@ -124,14 +220,15 @@ class RealtimeLoop:
                 fds: list[int] = []
                 names: dict[int, str] = {}
                 polled = False
-                quiet = core.rcm.quiet_until_s()
-                for name in ("rcm", "host"):
+                for name in ("rcm", "host") if self.on_reply else ("host",):
                     port = self.ports.get(name)
                     if port is None:
                         continue
-                    if name == "rcm" and now < quiet:
-                        waits.append(quiet)
-                        continue
+                    if name == "rcm":
+                        quiet = core.rcm.quiet_until_s()
+                        if now < quiet:
+                            waits.append(quiet)
+                            continue
                     if isinstance(port, PolledLink) and port.state is not LinkState.OPEN:
                         continue  # down: service() re-opens it on its backoff
                     fd = port.fileno()
@@ -152,13 +249,16 @@ class RealtimeLoop:
                         self.sleep_fn(timeout)
                 except (OSError, ValueError):
                     ready = []  # a port closed under us: its read reports the loss
+                got = False
                 for fd in ready:
-                    self._read(names[fd])
+                    got = self._read(names[fd]) or got
                 if polled:
-                    for name in ("rcm", "host"):
+                    for name in ("rcm", "host") if self.on_reply else ("host",):
                         port = self.ports.get(name)
                         if port is not None and port.fileno() is None:
-                            self._read(name)
+                            got = self._read(name) or got
+                if got:
+                    self._write()
                 if deadline is not None and self.clock() >= deadline:
                     core.tick_devices(self.clock())
                     self._write()

@@ -132,10 +132,14 @@ class RunLog:
             self._file = None
 
 
+_DOUBLES = {n: struct.Struct(f"<{n}d") for n in (2, 10)}  # no estimate; 8 + 2 values
+
+
 def tick_digest(est: tuple[float, ...] | None, left_pct: float, right_pct: float) -> str:
     """CRC-32 (hex) of the exact bytes of an estimate row and a wheel command."""
     values = (*(est or ()), left_pct, right_pct)
-    return f"{zlib.crc32(struct.pack(f'<{len(values)}d', *values)):08x}"
+    st = _DOUBLES.get(len(values)) or struct.Struct(f"<{len(values)}d")
+    return f"{zlib.crc32(st.pack(*values)):08x}"
 
 
 def _drop_torn_tail(path: Path) -> None:

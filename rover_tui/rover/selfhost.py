@@ -7,13 +7,25 @@ and the IMU are good, START with that plan id (retrying while the rover refuses,
 filter is still starting), then watch telemetry until the mission ends. So a headless
 simulated run exercises the whole chain: authentication, transactional upload, plan
 decoding and validation on the rover, command acknowledgement.
+
+It is an operator, not a monitor: RangeBatch frames (what a TUI plots) are dropped
+unread in transparent mode, by the frame's type byte, and its timers run at most every
+``poll_interval_s``. So a ``--speed max`` run spends its CPU on the rover, not on its
+audience; everything it acts on still goes through the endpoint, authenticated.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rover_tui.link.hostlink import LogLevel, TelemetryFlags, plan_id_of
+from rover_tui.link.hostlink import (
+    OVERHEAD_BYTES,
+    SYNC,
+    LogLevel,
+    MsgType,
+    TelemetryFlags,
+    plan_id_of,
+)
 from rover_tui.link.hostlink_session import (
     CommandAcked,
     CommandFailed,
@@ -30,6 +42,27 @@ from rover_tui.nav.types import OperatorCommand, RunState
 _READY = TelemetryFlags.POSITION_VALID | TelemetryFlags.IMU_OK
 _ENDS = {RunState.COMPLETED: "completed", RunState.ABORTED: "aborted",
          RunState.FAULT: "fault", RunState.ESTOPPED: "aborted"}
+_RANGES = int(MsgType.RANGES)
+
+
+def drop_frames(data: bytes, msg_type: int) -> bytes:
+    """``data`` (whole transparent-mode frames, docs/link-protocol.md §3) without the frames
+    of ``msg_type``. Anything that does not parse as whole frames from the first byte on (a
+    frame split across reads, noise) is passed on as it is, for the decoder to judge."""
+    out: list[bytes] = []
+    i, n = 0, len(data)
+    while i + OVERHEAD_BYTES <= n and data[i:i + 2] == SYNC:
+        end = i + OVERHEAD_BYTES + data[i + 8]  # header 9 (length last), payload, tag, CRC
+        if end > n:
+            break
+        if data[i + 3] != msg_type:
+            out.append(data[i:end])
+        i = end
+    if i == 0:
+        return data
+    if i < n:
+        out.append(data[i:])
+    return b"".join(out)
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,7 +76,7 @@ class MissionClient:
 
     def __init__(self, key: bytes, plan_bytes: bytes, *, start_s: float = 0.0,
                  radio: RadioAdapter | None = None, start_timeout_s: float = 60.0,
-                 retry_s: float = 1.0) -> None:
+                 retry_s: float = 1.0, poll_interval_s: float = 0.1) -> None:
         self.endpoint = HostEndpoint(key, host_id=1, start_s=start_s,
                                      software_version="selfhost", counter_offset=1024)
         self.radio = radio if radio is not None else TransparentPassthrough()
@@ -51,6 +84,8 @@ class MissionClient:
         self.plan_id = plan_id_of(plan_bytes)
         self.start_timeout_s = start_timeout_s
         self.retry_s = retry_s
+        self.poll_interval_s = poll_interval_s
+        self._next_poll_s = -1e300
         self.phase = "connecting"
         self.status: str | None = None  # completed / aborted / fault / failed when finished
         self.reason = ""
@@ -75,7 +110,7 @@ class MissionClient:
                 if isinstance(item, RadioPayload):
                     events += self.endpoint.receive_packet(item.data, now_s)
         else:
-            events = self.endpoint.receive(data, now_s)
+            events = self.endpoint.receive(drop_frames(data, _RANGES), now_s)
         for ev in events:
             self._on_event(ev, now_s)
 
@@ -88,6 +123,11 @@ class MissionClient:
         return self.endpoint.command(cmd, now_s, plan_id=plan)
 
     def poll(self, now_s: float) -> None:
+        """Timers (heartbeats, upload, START retries); does something at most every
+        ``poll_interval_s``, so it can be called every control tick."""
+        if now_s < self._next_poll_s:
+            return
+        self._next_poll_s = now_s + self.poll_interval_s
         for ev in self.endpoint.poll(now_s):
             self._on_event(ev, now_s)
         if self.finished:

@@ -4,12 +4,14 @@ This module owns the simulated counterpart of ``RealtimeLoop``. It drives the sa
 ``RoverCore`` with the same ``link.transport.PolledLink`` ports (opened through
 ``SimRig.open_port``, so an unplugged simulated cable is lost and re-opened exactly like a
 USB adapter), but time is the rig's ``VirtualClock``: each step jumps to the earliest of
-the next control tick, the RCM's next complete frame (not before its RANGE_INFO can be in,
-as the realtime loop does), the core's next device timeout and a port's reconnect time.
-There it advances the world (``SimRig.advance_to``), reads what arrived (the IMU once per
-tick, as on hardware: its samples carry their own time), ticks, writes requests and
-applies the motor command (``SimDriver``, whose watchdog rule is checked on the virtual
-clock at every step). Cable faults take effect at the next step after their time.
+the next control tick, the core's next device timeout, a port's reconnect time and, with
+``ranging.schedule: reply``, the RCM's next complete frame (not before its RANGE_INFO can
+be in, as the realtime loop does). There it advances the world (``SimRig.advance_to``),
+reads what arrived (at a tick every port, as the realtime loop does: the IMU's samples
+carry their own time, and with ``schedule: tick`` the RCM's answer waits for the tick),
+ticks, writes requests and applies the motor command (``SimDriver``, whose watchdog rule
+is checked on the virtual clock at every step). Cable faults take effect at the next step
+after their time.
 
 The host side is either an in-process ``MissionClient`` (bytes passed directly at the
 virtual time) or a server port (``hostports``) for a real operator TUI. ``speed``: None
@@ -59,6 +61,7 @@ class SimLoop:
             self.links[name] = PolledLink(f"sim://{name}", self._on_state(name),
                                           opener=rig.open_port)
         self._next_tick_s = rig.now_s
+        self._on_reply = core.rcm.schedule == "reply"
         self.on_tick: Callable[[float], None] | None = None  # called after each tick
 
     def _on_state(self, name: str) -> Callable[[LinkState, str], None]:
@@ -96,7 +99,7 @@ class SimLoop:
             if wait is not None:
                 t = min(t, now_s + wait)
                 continue
-            if name == "imu":
+            if name == "imu" or not self._on_reply:
                 continue  # read once per tick, as the realtime loop does
             device = self.rig.port(name)
             if not (device.plugged and device.is_open):
@@ -106,6 +109,16 @@ class SimLoop:
                 t = min(t, max(ev, self.core.rcm.quiet_until_s()))
         # Cable faults need no wake-up of their own: the next tick (<= 20 ms) applies them.
         return max(float(t), now_s)
+
+    def _service_host(self) -> None:
+        """Accept a waiting host client; a new one gets a heartbeat at once."""
+        port = self.host_port
+        assert port is not None
+        before = getattr(port, "clients", None)
+        port.service()
+        if before is not None and port.clients != before:
+            self.core.host_connected(self.now_s)
+            self._write(self.now_s)
 
     def _pace(self, t_s: float, t0_s: float, wall0_s: float) -> None:
         """Wait until the wall clock reaches ``t_s``'s turn; handle host bytes meanwhile."""
@@ -118,12 +131,13 @@ class SimLoop:
             if port is None:
                 time.sleep(wait)
                 return
-            port.service()
+            self._service_host()
             try:
                 ready, _, _ = select.select([port.fileno()], [], [], wait)
             except (OSError, ValueError):
                 ready = []
             if ready:
+                self._service_host()  # a listening socket is readable when a client waits
                 data = port.read_available()
                 if data:
                     now = min(t_s, t0_s + (self.wall_clock() - wall0_s) * self.speed)
@@ -164,7 +178,7 @@ class SimLoop:
                     self.watchdog_trips += 1
                     core.motor_watchdog_tripped(t)
                 is_tick = t >= self._next_tick_s
-                if t >= core.rcm.quiet_until_s():
+                if is_tick or (self._on_reply and t >= core.rcm.quiet_until_s()):
                     data = self.links["rcm"].read_available()
                     if data:
                         core.receive("rcm", data, t)
@@ -173,8 +187,10 @@ class SimLoop:
                     data = self.links["imu"].read_available()
                     if data:
                         core.receive("imu", data, t)
+                    core.poll_devices(t)  # the tick's range request goes out first
+                    self._write(t)
                 if self.host_port is not None and self.speed is None:
-                    self.host_port.service()
+                    self._service_host()
                     data = self.host_port.read_available()
                     if data:
                         core.receive("host", data, t)

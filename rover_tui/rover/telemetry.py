@@ -52,7 +52,7 @@ def build_telemetry(*, rover_time_ms: int, plan_id: int, snapshot: ExecutorSnaps
                     flags: TelemetryFlags) -> Telemetry:
     """``fix``: (x_m, y_m, age_s) of the latest multilateration fix, or None."""
     if snapshot.fault is FaultKind.STEP_TIMEOUT:
-        flags |= TelemetryFlags.MISSION_STEP_TIMEOUT
+        flags = TelemetryFlags(int(flags) | int(TelemetryFlags.MISSION_STEP_TIMEOUT))
     step_index = snapshot.step_index if snapshot.step_index is not None else 0
     if estimate is None:
         x = y = vx = vy = 0
@@ -201,18 +201,23 @@ class StreamScheduler:
         return batch
 
 
+_POSITION_VALID = int(TelemetryFlags.POSITION_VALID)
+_IMU_OK = int(TelemetryFlags.IMU_OK)
+_RCM_OK = int(TelemetryFlags.RCM_OK)
+_HOST_LINK_OK = int(TelemetryFlags.HOST_LINK_OK)
+_MOTORS_ENABLED = int(TelemetryFlags.MOTORS_ENABLED)
+
+
 def telemetry_flags(*, position_valid: bool, imu_ok: bool, rcm_ok: bool,
-                    motors_enabled: bool) -> TelemetryFlags:
-    flags = TelemetryFlags.NONE
-    if position_valid:
-        flags |= TelemetryFlags.POSITION_VALID
-    if imu_ok:
-        flags |= TelemetryFlags.IMU_OK
-    if rcm_ok:
-        flags |= TelemetryFlags.RCM_OK
-    if motors_enabled:
-        flags |= TelemetryFlags.MOTORS_ENABLED
-    return flags
+                    motors_enabled: bool, host_link_ok: bool = False) -> TelemetryFlags:
+    """The health byte (``host_link_ok``: the endpoint's own view, which it sets anyway;
+    giving it saves the endpoint a copy of the message)."""
+    # Bits as ints, one TelemetryFlags at the end: IntFlag arithmetic costs a microsecond
+    # an operation.
+    bits = ((_POSITION_VALID if position_valid else 0) | (_IMU_OK if imu_ok else 0)
+            | (_RCM_OK if rcm_ok else 0) | (_MOTORS_ENABLED if motors_enabled else 0)
+            | (_HOST_LINK_OK if host_link_ok else 0))
+    return TelemetryFlags(bits)
 
 
 def is_active(state: RunState) -> bool:

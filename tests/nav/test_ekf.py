@@ -605,3 +605,98 @@ def test_initialise_from_a_multilateration_fix() -> None:
     assert np.allclose(ekf.P[:2, :2], fix.covariance)
     assert float(ekf.x[3]) == pytest.approx(-0.1)
     assert math.hypot(float(ekf.x[0]) - truth[0], float(ekf.x[1]) - truth[1]) < 0.1
+
+
+# -- the two engines ----------------------------------------------------------------------------
+
+
+def test_the_float_steps_agree_with_the_array_steps() -> None:
+    from rover_tui.nav.ekf_steps import (
+        matrix_from_sym,
+        motion_terms,
+        predict_sym,
+        range_update_sym,
+        state_estimate_sym,
+        sym_from_matrix,
+        zupt_update_sym,
+    )
+
+    rng = np.random.default_rng(0)
+    for k in range(200):
+        x = np.array([rng.uniform(-2, 2), rng.uniform(0, 3), rng.uniform(-0.1, 0.1),
+                      rng.uniform(-3, 3)])
+        A = rng.standard_normal((4, 4)) * 0.05
+        P_ = A @ A.T + np.diag([1e-4, 1e-4, 1e-5, 1e-3])
+        P_ = 0.5 * (P_ + P_.T)
+        Ps = sym_from_matrix(P_)
+        assert np.array_equal(matrix_from_sym(Ps), P_)
+        target = (SpeedTarget(0.07, 1e-4), SpeedTarget(None, 0.0), SpeedTarget(0.0, 0.0))[k % 3]
+        known = k % 4 != 0
+        dir_imu = (math.cos(0.3), math.sin(0.3), 1 + k % 3)
+        m = motion_terms(tuple(x.tolist()), 0.02, dir_imu, target, P, known)
+        x_a, P_a = ekf_predict(x, P_, 0.02, dir_imu, target, P, known)
+        assert np.array_equal(np.array(m.x), x_a)  # the same arithmetic: the same bits
+        assert np.allclose(matrix_from_sym(predict_sym(Ps, m)), P_a, rtol=1e-12, atol=1e-18)
+        anchor = (2.3, 0.0, 0.75)
+        h, H = range_model(x, anchor)
+        x_u, P_u, _, y, _ = ekf_update_range(x, P_, anchor, h + 0.01, 0.023**2)
+        xs, Pu = range_update_sym(tuple(x.tolist()), Ps, float(H[0]), float(H[1]), y,
+                                  0.023**2)
+        assert np.allclose(xs, x_u, rtol=1e-12, atol=1e-15)
+        assert np.allclose(matrix_from_sym(Pu), P_u, rtol=1e-9, atol=1e-15)
+        xz, Pz = zupt_update(x, P_, 0.001)
+        xzs, Pzs = zupt_update_sym(tuple(x.tolist()), Ps, 0.001)
+        assert np.allclose(xzs, xz, rtol=1e-12, atol=1e-15)
+        assert np.allclose(matrix_from_sym(Pzs), Pz, rtol=1e-9, atol=1e-15)
+        yaw = None if k % 5 == 0 else 0.4
+        e_a = state_estimate(1.0, x, P_, yaw, P, known)
+        e_s = state_estimate_sym(1.0, tuple(x.tolist()), Ps, yaw, P, known)
+        assert (e_s.x_m, e_s.y_m, e_s.heading_rad, e_s.yaw_offset_rad) == (
+            e_a.x_m, e_a.y_m, e_a.heading_rad, e_a.yaw_offset_rad)
+        assert e_s.vx_m_s == pytest.approx(e_a.vx_m_s, abs=1e-15)
+        assert np.allclose(e_s.cov, e_a.cov, rtol=1e-12, atol=1e-18)
+        assert not e_s.cov.flags.writeable and e_s.cov.shape == (4, 4)
+
+
+@pytest.mark.parametrize("heading", [0.0, None])
+def test_the_float_and_filterpy_engines_run_the_same_filter(heading: float | None) -> None:
+    """Range by range on a seeded square (with its turns, stops and, without a heading, the
+    bootstrap): the same verdicts, and states equal to rounding."""
+    sc = ts.simulate(DEFAULT_SITE, ts.square_mission(1.0), seed=3)
+    fast = RangeEkf(DEFAULT_SITE, engine="float")
+    ref = RangeEkf(DEFAULT_SITE, engine="filterpy")
+    got: list[tuple[RangeInnovation, RangeInnovation]] = []
+    pairs: list[RangeInnovation] = []
+    replay(sc, ref, heading, on_range=lambda e, v: pairs.append(v))
+    replay(sc, fast, heading, on_range=lambda e, v: got.append((pairs[len(got)], v)))
+    assert len(got) == len(pairs) > 5000
+    for a, b in got:
+        assert (a.reason, a.accepted) == (b.reason, b.accepted)
+        assert b.predicted_m == pytest.approx(a.predicted_m, abs=1e-9)
+    assert np.allclose(fast.x, ref.x, rtol=0, atol=1e-9)
+    assert np.allclose(fast.P, ref.P, rtol=1e-6, atol=1e-15)
+    assert fast.heading_known == ref.heading_known
+    t = float(sc.truth.t_s[-1]) + 0.01
+    ea, eb = ref.estimate(t), fast.estimate(t)
+    assert (eb.x_m, eb.y_m) == pytest.approx((ea.x_m, ea.y_m), abs=1e-9)
+    assert np.allclose(eb.cov, ea.cov, rtol=1e-6, atol=1e-15)
+
+
+def test_an_unknown_engine_is_a_config_error() -> None:
+    with pytest.raises(ConfigError, match="float, filterpy"):
+        RangeEkf(DEFAULT_SITE, engine="numba")
+
+
+def test_the_float_engine_never_imports_filterpy_or_scipy() -> None:
+    """filterpy imports scipy.stats (most of a second of start-up, more on a Cortex-A8)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom rover_tui.nav.ekf import RangeEkf\n"
+            "from rover_tui.nav.site import DEFAULT_SITE\n"
+            "e = RangeEkf(DEFAULT_SITE)\ne.initialize(0.0, 0.1, 1.0, 0.0, 0.0)\n"
+            "e.update_range(0.01, DEFAULT_SITE.anchor_ids[0], 2.5)\ne.estimate(0.02)\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'filterpy')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=60).stdout.strip()
+    assert out == "[]"

@@ -5,7 +5,13 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rover_tui.nav.geometry import angle_diff, point_in_polygon, segment_in_polygon, wrap_angle, wrap_deg
+from rover_tui.nav.geometry import (
+    angle_diff,
+    point_in_polygon,
+    segment_in_polygon,
+    wrap_angle,
+    wrap_deg,
+)
 
 SQUARE = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
 

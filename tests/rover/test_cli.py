@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -119,3 +120,44 @@ def test_serving_a_host_link_until_sigterm(serve: str) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
+
+
+def test_a_served_rover_greets_a_new_host_at_once_where_start_puts_it() -> None:
+    """--start places the simulated rover (the TUI opens a mission and serves the rover at
+    its start); a host that connects gets a heartbeat at once, not at the next one."""
+    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--sim",
+                             "--start=-150,200,90"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        url = _read_line(proc.stdout).split(": ", 1)[1].strip()
+        host = HostEndpoint(load_key_file(ROOT / "configs/dev-link.key"), counter_offset=1024)
+        time.sleep(0.6)  # the rover's own heartbeat timer is somewhere in its 1 s period
+        conn = socket.create_connection(("127.0.0.1", int(url.rsplit(":", 1)[1])))
+        conn.settimeout(10.0)
+        t0 = time.monotonic()
+        while not host.ready:
+            host.receive(conn.recv(4096), time.monotonic())
+        assert time.monotonic() - t0 < 0.3
+        telemetry = None
+        while telemetry is None:
+            for e in host.receive(conn.recv(4096), time.monotonic()):
+                if isinstance(e, TelemetryReceived) and e.telemetry.fix is not None:
+                    telemetry = e.telemetry
+        assert telemetry.fix is not None
+        assert abs(telemetry.fix.x_mm + 1500) < 100 and abs(telemetry.fix.y_mm - 2000) < 100
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
+@pytest.mark.parametrize(("args", "expect"), [
+    (["--sim", "--start", "1,2"], "X_CM,Y_CM,HEADING_DEG"),
+    (["--sim", "--start", "1,2,nan"], "finite"),
+    (["--sim", "--start=0,0,0", "--mission", str(MISSIONS / "zigzag.yaml")], "for serving"),
+])
+def test_bad_start_poses(args: list[str], expect: str) -> None:
+    p = runner(*args)
+    assert p.returncode == 2 and expect in p.stderr, p.stderr

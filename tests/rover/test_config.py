@@ -93,3 +93,18 @@ def test_unreadable_and_invalid_files() -> None:
         parse_config("devices: [unclosed\n", "x.yaml")
     with pytest.raises(ConfigError, match="empty"):
         parse_config("", "x.yaml")
+
+
+def test_the_ranging_schedule_and_the_filter_engine() -> None:
+    c = RoverConfig()
+    assert (c.ranging.schedule, c.filter.engine, c.control_hz) == ("tick", "float", 50.0)
+    c2 = parse_config("ranging: {schedule: reply}\nfilter: {engine: filterpy}\n")
+    assert (c2.ranging.schedule, c2.filter.engine) == ("reply", "filterpy")
+    with pytest.raises(ConfigError) as exc:
+        parse_config("ranging: {schedule: often}\nfilter: {engine: fast}\n", "x.yaml")
+    fields = {i.field for i in exc.value.issues}
+    assert fields == {"ranging.schedule", "filter.engine"}
+    for name in ("beaglebone.yaml", "sim.yaml"):
+        shipped = load_config(CONFIGS / name) if name == "sim.yaml" else \
+            parse_config((CONFIGS / name).read_text(), str(CONFIGS / name))
+        assert (shipped.ranging.schedule, shipped.filter.engine) == ("tick", "float")

@@ -224,3 +224,28 @@ def test_api_mode_radio_one_frame_per_packet() -> None:
     assert host.of(UploadSucceeded) and core.nav.state is RunState.LOADED
     assert packets and max(packets) <= 94  # one host-link frame per packet
     assert host.of(TelemetryReceived)
+
+
+def test_the_self_host_drops_range_batches_unread_and_keeps_the_rest() -> None:
+    from rover_tui.link.hostlink import (
+        AnchorRange,
+        LogEvent,
+        LogLevel,
+        MsgType,
+        RangeBatch,
+        RangeVerdict,
+    )
+    from rover_tui.link.hostlink import encode as encode_frame
+    from rover_tui.rover.selfhost import drop_frames
+
+    r = AnchorRange(101, 5, 0, 1, 4321, 0, 0, 25, 0, 0, 8, 8, 310, 9120, 4320, 1,
+                    RangeVerdict.ACCEPTED)
+    ranges = encode_frame(RangeBatch(7, (r, r)), seq=3)
+    event = encode_frame(LogEvent(8, LogLevel.INFO, "A.B", "hello"), seq=4)
+    assert drop_frames(ranges + event + ranges, int(MsgType.RANGES)) == event
+    assert drop_frames(ranges, int(MsgType.RANGES)) == b""
+    assert drop_frames(event, int(MsgType.RANGES)) == event
+    # a frame cut by the read, or noise: passed on as it is, from there on
+    assert drop_frames(event[5:] + ranges, int(MsgType.RANGES)) == event[5:] + ranges
+    assert drop_frames(ranges + event[:-3], int(MsgType.RANGES)) == event[:-3]
+    assert drop_frames(b"", int(MsgType.RANGES)) == b""

@@ -42,7 +42,7 @@ def test_the_log_holds_every_kind_of_record(square_log: Path) -> None:
 def test_replay_reproduces_the_logged_estimates_exactly(square_log: Path) -> None:
     rep = replay(square_log)
     assert rep.exact, rep.as_dict()
-    assert rep.ticks > 4000 and rep.ranges > 5000 and rep.final_state == "COMPLETED"
+    assert rep.ticks > 4000 and rep.ranges > 4000 and rep.final_state == "COMPLETED"
     assert rep.replay_truth_rmse_m is not None and rep.replay_truth_rmse_m < 0.02
     assert rep.replay_truth_rmse_m == pytest.approx(rep.logged_truth_rmse_m, abs=1e-5)  # rounding
 
@@ -113,3 +113,27 @@ def test_killing_the_runner_mid_run_leaves_a_replayable_prefix(tmp_path: Path) -
     rep = replay(log)
     assert rep.exact and rep.ticks > 100
     assert read_log(log).records[-1]["k"] != "end"  # it really died mid-run
+
+
+def test_the_header_names_the_filter_engine_and_older_logs_replay_with_filterpy(
+        square_log: Path, tmp_path: Path) -> None:
+    """Logs written before ``filter.engine`` existed were made with filterpy's EKF: a header
+    without the key replays with it (here: a filterpy run with the key removed)."""
+    import dataclasses
+
+    from rover_tui.rover.config import RoverConfig
+
+    hdr = json.loads(square_log.read_text().splitlines()[0])
+    assert hdr["nav"]["filter_engine"] == "float"
+    rover = RoverConfig()
+    rover = dataclasses.replace(rover, filter=dataclasses.replace(rover.filter,
+                                                                  engine="filterpy"))
+    path = tmp_path / "filterpy.jsonl"
+    _run, s = run_mission("l-shape", 2, rover=rover, log_path=path)
+    assert s["status"] == "completed"
+    lines = path.read_text().splitlines()
+    old = json.loads(lines[0])
+    assert old["nav"].pop("filter_engine") == "filterpy"
+    (tmp_path / "old.jsonl").write_text("\n".join([json.dumps(old), *lines[1:]]) + "\n")
+    rep = replay(tmp_path / "old.jsonl")
+    assert rep.exact, rep.as_dict()

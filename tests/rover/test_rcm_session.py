@@ -148,3 +148,58 @@ def test_ready_info_restarts_bring_up_and_port_loss_is_reported() -> None:
     s.port_lost(2.0, "unplugged")
     assert s.state is RcmState.OFFLINE and s.events[-1].code == "LOST"
     assert s.next_deadline_s() is None and s.quiet_until_s() == 0.0
+
+
+def test_tick_schedule_sends_one_request_per_tick() -> None:
+    s = ranging_session(schedule="tick")
+    assert not sent(s)  # ready, but the first request waits for a tick
+    assert s.next_deadline_s() is None
+    s.tick(0.02)
+    (req,) = sent(s)
+    assert isinstance(req, RangeRequest) and req.responder_id == 101
+    s.feed(encode(RangeConfirm(req.msg_id, 0)), 0.03)
+    (sample,) = s.feed(info(req.msg_id, 101), 0.035)
+    assert sample.info.responder_id == 101
+    assert not sent(s)  # no request on the reply...
+    assert s.next_deadline_s() is None
+    s.tick(0.04)
+    (req2,) = sent(s)  # ...but at the next tick
+    assert req2.responder_id == 103
+    s.tick(0.06)  # still pending: nothing more
+    assert not sent(s)
+    assert s.quiet_until_s() > 0.04  # the loop may still use it; tick loops ignore it
+
+
+def test_tick_schedule_lost_reply_and_busy_radio() -> None:
+    s = ranging_session(schedule="tick", request_timeout_s=0.1, busy_backoff_s=0.005)
+    s.tick(0.02)
+    (req,) = sent(s)
+    deadline = s.next_deadline_s()
+    assert deadline == pytest.approx(0.12)
+    s.poll(deadline)  # given up at its deadline exactly (a loop woken then must see it)
+    assert s.stats.lost_replies == 1 and not sent(s) and s.next_deadline_s() is None
+    s.tick(0.14)
+    (req2,) = sent(s)
+    s.feed(encode(RangeConfirm(req2.msg_id, 1)), 0.142)  # busy: no INFO will follow
+    s.tick(0.143)  # within the back-off
+    assert not sent(s)
+    s.tick(0.16)
+    (req3,) = sent(s)
+    assert [r.responder_id for r in (req, req2, req3)] == [101, 103, 106]
+
+
+def test_ranging_msg_ids_repeat_with_their_anchor_so_requests_are_cached() -> None:
+    s = ranging_session()
+    seen: dict[int, int] = {}
+    t = 0.02
+    for _ in range(2200):
+        (req,) = sent(s)
+        assert seen.setdefault(req.msg_id, req.responder_id) == req.responder_id
+        t += 0.015
+        s.feed(info(req.msg_id, req.responder_id), t)
+    assert len(seen) == len(s._request_cache) <= 1024
+
+
+def test_unknown_schedule_is_refused() -> None:
+    with pytest.raises(ValueError, match="schedule"):
+        RcmSession(ANCHORS, 102, schedule="sometimes")

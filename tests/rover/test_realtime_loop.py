@@ -7,6 +7,9 @@ as it would ``loop://``). So the very loop that runs on the BeagleBone flies a m
 
 from __future__ import annotations
 
+import dataclasses
+import os
+
 from rover_tui.link.transport import PolledLink
 from rover_tui.nav.mission import encode_plan
 from rover_tui.nav.site import DEFAULT_SITE
@@ -14,7 +17,7 @@ from rover_tui.nav.types import OperatorCommand, RunState
 from rover_tui.rover.config import RoverConfig
 from rover_tui.rover.core import RoverCore
 from rover_tui.rover.motors import SimDriver
-from rover_tui.rover.realtime import RealtimeLoop
+from rover_tui.rover.realtime import RealtimeLoop, _FastPort
 from rover_tui.rover.selfhost import MissionClient
 from rover_tui.sim.config import Fault, SimConfig
 from rover_tui.sim.rig import SimRig
@@ -99,3 +102,81 @@ def test_an_unplugged_device_is_reopened_without_busy_polling() -> None:
     assert client.status == "fault"  # position lost while the RCM was out
     assert ranging_again and ranging_again[0] < 8.0  # re-opened and brought up again
     assert loop.wakeups / rig.now_s < 400  # ticks, RCM reads and 5 ms polls of the host
+
+
+def test_with_the_tick_schedule_the_rcm_is_read_at_ticks_only() -> None:
+    loop, client, rig, core = build("straight-3m")
+    assert core.rcm.schedule == "tick"
+    reads: list[str] = []
+    read = loop._read
+
+    def counting(name: str) -> bool:
+        reads.append(name)
+        return read(name)
+
+    loop._read = counting  # type: ignore[method-assign]
+    loop.run(until=lambda: client.finished or rig.now_s > 120.0)
+    assert client.status == "completed", client.log
+    assert reads.count("rcm") == loop.ticks  # one read, one request per control cycle
+    assert core.rcm.stats.ranges >= 0.95 * loop.ticks
+    assert core.rcm.stats.lost_replies == 0
+
+
+def test_the_reply_schedule_still_flies_a_mission_at_the_radios_rate() -> None:
+    m = mission("straight-3m")
+    rig = SimRig(SimConfig(seed=8), DEFAULT_SITE, m.start)
+    clock = lambda: rig.now_s
+    rover = RoverConfig()
+    rover = dataclasses.replace(rover, ranging=dataclasses.replace(rover.ranging,
+                                                                   schedule="reply"))
+    core = RoverCore(rover, DEFAULT_SITE, KEY, boot_id=9, start_s=0.0)
+    client = MissionClient(KEY, encode_plan(m))
+    ports = {name: PolledLink(f"sim://{name}", RealtimeLoop.link_callback(core, name, clock),
+                              opener=rig.open_port) for name in ("rcm", "imu")}
+    ports["host"] = ClientPort(client, rig)  # type: ignore[assignment]
+    loop = RealtimeLoop(core, ports, SimDriver(rig.motors), clock=clock,
+                        sleep_fn=lambda dt: rig.advance_to(rig.now_s + dt),
+                        select_fn=lambda *a: ([], [], []))
+    loop.run(until=lambda: client.finished or rig.now_s > 120.0)
+    assert client.status == "completed", client.log
+    assert core.rcm.stats.ranges / rig.now_s > 55  # ~66/s at PII 5: not one per tick
+
+
+class PipePort:
+    """A port with a real descriptor (a pipe), counting the calls that bypassed it."""
+
+    def __init__(self) -> None:
+        self.r, self.w = os.pipe()
+        os.set_blocking(self.r, False)
+        self.slow_reads = 0
+        self.slow_writes: list[bytes] = []
+
+    def fileno(self) -> int:
+        return self.r
+
+    def read_available(self) -> bytes:
+        self.slow_reads += 1
+        return b""
+
+    def write(self, data: bytes) -> bool:
+        self.slow_writes.append(data)
+        return True
+
+
+def test_fast_port_io_goes_to_the_descriptor_and_falls_back_on_trouble() -> None:
+    p = PipePort()
+    io = _FastPort(p)
+    assert io.read() == b"" and p.slow_reads == 0  # nothing there: no fallback
+    os.write(p.w, b"abc" * 3000)
+    assert io.read() == b"abc" * 3000 and p.slow_reads == 0  # more than one chunk
+    io.write(b"xyz")  # the pipe's read end cannot be written: the port's write does it
+    assert p.slow_writes == [b"xyz"]
+    os.close(p.w)
+    assert io.read() == b"" and p.slow_reads == 1  # end of file: the port sees it
+    os.close(p.r)
+    blocking_r, blocking_w = os.pipe()  # a blocking descriptor is never read directly
+    q = PipePort()
+    q.r = blocking_r
+    assert _FastPort(q).read() == b"" and q.slow_reads == 1
+    for fd in (blocking_r, blocking_w, q.w):
+        os.close(fd)

@@ -105,6 +105,10 @@ class _Request:
     first_sent_s: float
     last_sent_s: float
     attempts: int = 1
+    sent_ref_ms: int = -1
+    """The rover-time reference the newest copy carried."""
+    refusal: CommandAck | None = None
+    """A STALE_REQUEST refusal held back while a fresher copy may still succeed."""
 
 
 @dataclass(slots=True)
@@ -273,7 +277,10 @@ class HostEndpoint:
         cfg = self.config
         for req in list(self._requests.values()):
             if now_s - req.first_sent_s >= cfg.request_timeout_s:
-                self._fail_request(req, Reason.TIMEOUT, now_s, events)
+                if req.refusal is not None:  # the rover's own word beats a timeout
+                    self._finish_request(req, req.refusal, now_s, events)
+                else:
+                    self._fail_request(req, Reason.TIMEOUT, now_s, events)
             elif now_s - req.last_sent_s >= cfg.retry_interval_s:
                 req.attempts += 1
                 req.last_sent_s = now_s
@@ -368,6 +375,7 @@ class HostEndpoint:
 
     def _send_request(self, req: _Request) -> None:
         self._out.discard(req.request_id)  # an unsent older copy is worthless now
+        req.sent_ref_ms = self._rover_time_ref_ms
         self._out.put(self._request_message(req), owner=req.request_id,
                       priority=req.command in _PRIORITY)
 
@@ -591,7 +599,24 @@ class HostEndpoint:
         if req is None or ack.request_type is not _KIND_TYPE[req.kind] or (
                 ack.command is not req.command):
             return  # an answer we already have, or to another request under this id
-        del self._requests[ack.request_id]
+        if (not ack.accepted and ack.reason is Reason.STALE_REQUEST
+                and now_s - req.first_sent_s < self.config.request_timeout_s):
+            # The rover does not cache this refusal: it answers one copy, and a later copy
+            # with a fresher time reference may yet be accepted (and its ack may be on its
+            # way). So it is final only when the request's time is up; resend at once when
+            # a newer heartbeat has freshened the reference since the last copy.
+            req.refusal = ack
+            if self._rover_time_ref_ms != req.sent_ref_ms:
+                req.attempts += 1
+                req.last_sent_s = now_s
+                self._retries += 1
+                self._send_request(req)
+            return
+        self._finish_request(req, ack, now_s, events)
+
+    def _finish_request(self, req: _Request, ack: CommandAck, now_s: float,
+                        events: list[HostEvent]) -> None:
+        del self._requests[req.request_id]
         self._out.discard(req.request_id)
         rtt = now_s - req.first_sent_s if req.attempts == 1 else None
         if rtt is not None:

@@ -264,6 +264,52 @@ def test_a_held_back_command_cannot_act_later_but_a_stop_can() -> None:
     assert p.rover.stats(p.now_s).stale_requests == 1
 
 
+def test_a_stale_refusal_of_one_copy_does_not_hide_a_later_copys_success() -> None:
+    """Copy 1 carries an old time reference; a heartbeat freshens it; the retry (copy 2) is
+    accepted. The rover's refusal of copy 1 arrives first: it is not the answer."""
+    p = Pair.make(rover_config=RoverLinkConfig(max_request_age_s=1.0)).connect()
+    p.now_s = 1.5  # the host's reference (the t=0 heartbeat) is now too old
+    rid = p.host.command(OperatorCommand.RESUME, p.now_s)  # not a stop: must be fresh
+    copy1 = p.host.outgoing()
+    p.rover.send_heartbeat(p.now_s)
+    for f in p.rover.outgoing():
+        p.host_events += p.host.receive_packet(f, p.now_s)
+    p.now_s += p.host.config.retry_interval_s
+    p.host_events += p.host.poll(p.now_s)
+    copy2 = p.host.outgoing()
+    answers: list[bytes] = []
+    for f in copy1 + copy2:
+        p.app(p.rover.receive_packet(f, p.now_s))
+        answers += p.rover.outgoing()
+    assert [(a.accepted, a.reason) for a in msgs(answers) if isinstance(a, CommandAck)] == [
+        (False, Reason.STALE_REQUEST), (True, Reason.OK)]
+    for f in answers:
+        p.host_events += p.host.receive_packet(f, p.now_s)
+    (acked,) = p.host_of(CommandAcked)
+    assert acked.request_id == rid and acked.accepted  # type: ignore[attr-defined]
+    assert p.host.pending_requests == 0
+
+
+def test_a_request_refused_stale_until_its_time_is_up_reports_the_refusal() -> None:
+    p = Pair.make(auto=False, rover_config=RoverLinkConfig(max_request_age_s=1.0)).connect()
+    p.now_s = 1.5
+    rid = p.host.command(OperatorCommand.RESUME, p.now_s)
+    end = p.now_s + p.host.config.request_timeout_s + 0.1
+    while p.now_s < end:  # the rover's heartbeats never reach the host: one-way link
+        for f in p.host.outgoing():
+            p.rover.receive_packet(f, p.now_s)
+        p.rover.poll(p.now_s)
+        for f in p.rover.outgoing():
+            if not isinstance(msgs([f])[0], RoverHeartbeat):
+                p.host_events += p.host.receive_packet(f, p.now_s)
+        p.now_s += 0.1
+        p.host_events += p.host.poll(p.now_s)
+    (acked,) = p.host_of(CommandAcked)
+    assert acked.request_id == rid and not acked.accepted  # type: ignore[attr-defined]
+    assert acked.reason is Reason.STALE_REQUEST  # type: ignore[attr-defined]
+    assert not p.host_of(CommandFailed) and p.host.pending_requests == 0
+
+
 def test_a_reference_from_the_future_is_stale() -> None:
     r = RoverEndpoint(KEY, ROVER_ID, BOOT)
     cmd = Command(1, 5000, OperatorCommand.RESET)

@@ -217,8 +217,11 @@ class RoverCore:
         self._collect(now_s)
 
     def take_writes(self) -> list[tuple[str, bytes]]:
+        w = self._writes
+        if not (w["rcm"] or w["imu"] or w["host"]):  # most calls: the loop asks 4x a tick
+            return []
         out: list[tuple[str, bytes]] = []
-        for p, chunks in self._writes.items():
+        for p, chunks in w.items():
             if chunks:
                 out.append((p, b"".join(chunks)))
                 chunks.clear()
@@ -260,7 +263,7 @@ class RoverCore:
         self._stream(now_s)
         self._collect(now_s)
         if self.log is not None:
-            self.log.flush()
+            self.log.flush_due(now_s)  # whole lines, every runlog.FLUSH_INTERVAL_S
         return self.wheels
 
     def _fuse_ranges(self) -> None:

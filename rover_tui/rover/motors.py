@@ -121,6 +121,13 @@ class SimDriver:
         self.last_command = STOP
 
 
+def duty_of(pct: float, period_ns: int) -> tuple[int, bool]:
+    """A signed PWM % as (duty ns, forward). 0.1 % steps: finer than the motors can tell,
+    and most ticks then write nothing. A stopped wheel counts as forward."""
+    duty = round(round(min(100.0, abs(pct)), 1) / 100.0 * period_ns)
+    return duty, pct >= 0.0 or duty == 0
+
+
 class _Channel:
     def __init__(self, cfg: MotorChannelConfig, root: Path, truncate: bool) -> None:
         self.cfg = cfg
@@ -177,9 +184,11 @@ class _Channel:
             raise DeviceError(f"{self.cfg.name}: cannot open for writing: {exc}") from None
 
     def apply(self, pct: float, period_ns: int) -> None:
-        # 0.1 % steps: finer than the motors can tell, and most ticks then write nothing.
-        duty = round(round(min(100.0, abs(pct)), 1) / 100.0 * period_ns)
-        forward = pct >= 0.0 or duty == 0
+        self.apply_duty(*duty_of(pct, period_ns))
+
+    def apply_duty(self, duty: int, forward: bool) -> None:
+        """Write what changed (see ``duty_of``): nothing when the duty and the direction
+        are what this channel already has."""
         if self.forward is not None and forward != self.forward and duty:
             if self.duty_ns:
                 self.rewrite(self._duty_fd, "0\n")
@@ -241,8 +250,13 @@ class SysfsMotors:
                 self.trip_event.clear()
             if cmd == self.last_command:
                 return
-            for ch, pct in zip(self.channels, motor_pcts(cmd), strict=True):
-                ch.apply(pct, self.period_ns)
+            # Once per side, not per motor: round(x, 1) costs a microsecond or more.
+            right = duty_of(cmd.right_pct, self.period_ns)
+            left = right if cmd.left_pct == cmd.right_pct else \
+                duty_of(cmd.left_pct, self.period_ns)
+            for ch, (duty, forward) in zip(self.channels, (right, left, right, left),
+                                           strict=True):  # motor_pcts' order
+                ch.apply_duty(duty, forward)
             self.last_command = cmd
 
     def check_watchdog(self, now_s: float | None = None) -> bool:

@@ -1,4 +1,4 @@
-"""The run log: append-only JSON lines, flushed every control tick, read back tolerantly.
+"""The run log: append-only JSON lines, flushed in whole lines every 0.1 s, read back tolerantly.
 
 This module owns the log's file format. One JSON object per line, ``"k"`` naming the
 record kind and ``"t"`` its time (s, on the runner's clock; measurement time for ranges
@@ -22,27 +22,37 @@ exact estimate and wheel command, so a replay can check it reproduced them bit f
 The hot records (rng, imu, tick) are formatted by hand: the runner writes ~216 lines/s
 (~30 kB/s) and must stay cheap on a 1 GHz Cortex-A8.
 
-Crash safety: lines are written to a buffered file and ``flush()``-ed once per tick (no
-fsync, which would stall the loop on an SD card), so a crash or a kill leaves every line
-up to the last flushed tick; a power cut can additionally lose what the kernel had not
-written back, but never leaves a hole. ``read_log`` accepts a torn last line and reports
-it; a bad line anywhere else is corruption (``LogError``).
+Crash safety: records are collected as whole lines and written with one ``write`` per
+flush, so the runner never leaves half a line of its own in the file (only the kernel can:
+a full disk, or a kill in the middle of a large write). ``flush_due`` (every control tick)
+writes at the first tick ``FLUSH_INTERVAL_S`` (0.1 s, 5 ticks at 50 Hz: ~10 writes a
+second instead of 50) after the last write, and at the next tick after any rare record
+(header, operator command, plan, parameter, event, end), as before. So a crash or a kill
+loses at most the last 0.1 s of ranges, IMU samples and ticks, never an operator command
+or an event from an earlier tick; ``close`` writes everything. No fsync, which would stall
+the loop on an SD card: a power cut can additionally lose what the kernel had not written
+back, but never leaves a hole.
+``read_log`` accepts a torn last line and reports it; a bad line anywhere else is
+corruption (``LogError``).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import struct
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from rover_tui.errors import RoverError
 
 LOG_VERSION = 1
+FLUSH_INTERVAL_S = 0.1  # see "Crash safety" above
+_MAX_PENDING = 512  # lines (~2 s of a run): written at once, whatever the interval
 
 
 class LogError(RoverError):
@@ -56,37 +66,64 @@ def _f(x: float | None) -> str:
     return repr(float(x))
 
 
+_FIXED = {d: f"%.{d}f" for d in range(10)}  # %-format: ~30 % cheaper than f"{x:.{d}f}"
+
+
 def _r(x: float | None, digits: int) -> str:
     """A rounded JSON number for informational fields (not replay inputs)."""
     if x is None or not math.isfinite(x):
         return "null"
-    return f"{x:.{digits}f}"
+    return _FIXED[digits] % x
+
+
+_ROW5 = {n: "[" + ",".join(["%.5f"] * n) + "]" for n in (8,)}
+
+
+def _row5(values: tuple[float, ...]) -> str:
+    """``[_r(v, 5), ...]`` for a row: one %-format for the whole row (a third of the cost),
+    per value only when one is not finite ("nan"/"inf" contain an "n"; digits do not)."""
+    fmt = _ROW5.get(len(values))
+    if fmt is not None:
+        text = fmt % values
+        if "n" not in text:
+            return text
+    return "[" + ",".join([_r(v, 5) for v in values]) + "]"
 
 
 class RunLog:
-    """Appends records to one file; ``flush()`` once per control tick."""
+    """Appends records to one file; ``flush_due(now_s)`` at every control tick."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, flush_interval_s: float = FLUSH_INTERVAL_S) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         _drop_torn_tail(self.path)
-        self._file: IO[str] | None = open(self.path, "a", encoding="utf-8", buffering=65536)  # noqa: SIM115
+        # Unbuffered: the lines are buffered here, as whole lines (see "Crash safety").
+        self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT,
+                                       0o644)
+        self.flush_interval_s = flush_interval_s
         self.lines = 0
+        self._pending: list[str] = []
+        self._urgent = False  # a rare record is pending: flush at the next flush_due
+        self._flushed_s = -math.inf
         self._why: dict[str, str] = {}
 
     @property
     def closed(self) -> bool:
-        return self._file is None
+        return self._fd is None
 
     def _put(self, line: str) -> None:
-        if self._file is not None:
-            self._file.write(line)
+        if self._fd is not None:
+            pending = self._pending
+            pending.append(line)
             self.lines += 1
+            if len(pending) >= _MAX_PENDING:
+                self.flush()
 
     def record(self, kind: str, t_s: float, **fields: Any) -> None:
         """A general record (rare kinds): ``{"k": kind, "t": t_s, **fields}``."""
         body = {"k": kind, "t": t_s, **fields}
         self._put(json.dumps(body, separators=(",", ":"), allow_nan=False, default=str) + "\n")
+        self._urgent = True
 
     def imu(self, t_s: float, yaw_rad: float, packet_counter: int | None) -> None:
         pc = "null" if packet_counter is None else str(packet_counter)
@@ -116,20 +153,36 @@ class RunLog:
         """``est``: (x, y, vx, vy, heading or nan, yaw offset or nan, std_x, std_y), written
         rounded (10 um, 1e-5 rad) for people; ``d`` is a CRC-32 of the exact estimate and
         command, which a replay must reproduce bit for bit."""
-        e = "null" if est is None else "[" + ",".join(_r(v, 5) for v in est) + "]"
+        e = "null" if est is None else _row5(est)
         self._put(f'{{"k":"tick","t":{_f(t_s)},"e":{e},"l":{_r(left_pct, 3)},'
                   f'"r":{_r(right_pct, 3)},"s":{state},'
                   f'"d":"{tick_digest(est, left_pct, right_pct)}"}}\n')
 
+    def flush_due(self, now_s: float) -> None:
+        """A control tick: flush if a rare record is pending or ``flush_interval_s`` has
+        passed since the last flush (on the caller's clock)."""
+        if self._urgent or now_s - self._flushed_s >= self.flush_interval_s:
+            self._flushed_s = now_s
+            self.flush()
+
     def flush(self) -> None:
-        if self._file is not None:
-            self._file.flush()
+        """Write every pending line now, in one ``write`` (whole lines only)."""
+        self._urgent = False
+        if self._fd is None or not self._pending:
+            return
+        data = "".join(self._pending).encode("utf-8")
+        self._pending.clear()
+        view = memoryview(data)
+        while view:  # a regular file takes it all; a pipe may take it in parts
+            view = view[os.write(self._fd, view):]
 
     def close(self) -> None:
-        if self._file is not None:
-            self._file.flush()
-            self._file.close()
-            self._file = None
+        if self._fd is not None:
+            try:
+                self.flush()
+            finally:
+                os.close(self._fd)
+                self._fd = None
 
 
 _DOUBLES = {n: struct.Struct(f"<{n}d") for n in (2, 10)}  # no estimate; 8 + 2 values

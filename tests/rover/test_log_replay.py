@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -137,3 +138,23 @@ def test_the_header_names_the_filter_engine_and_older_logs_replay_with_filterpy(
     (tmp_path / "old.jsonl").write_text("\n".join([json.dumps(old), *lines[1:]]) + "\n")
     rep = replay(tmp_path / "old.jsonl")
     assert rep.exact, rep.as_dict()
+
+
+def test_the_log_is_written_in_whole_lines_every_flush_interval(tmp_path: Path) -> None:
+    p = tmp_path / "run.jsonl"
+    log = RunLog(p, flush_interval_s=0.1)
+    log.record("hdr", 0.0, v=1)
+    log.flush_due(0.0)  # a rare record: at once
+    assert read_log(p).records[-1]["k"] == "hdr"
+    log.imu(0.01, 0.5, 1)
+    log.tick(0.02, None, 0.0, 0.0, 0)
+    log.flush_due(0.02)  # the interval has not passed: nothing written yet
+    assert len(read_log(p).records) == 1
+    log.flush_due(0.1)
+    got = read_log(p)
+    assert [r["k"] for r in got.records] == ["hdr", "imu", "tick"] and not got.torn_tail
+    log.tick(0.12, (1.0, 2.0, 0.0, 0.0, math.nan, math.nan, 0.01, 0.01), 10.0, 10.0, 2)
+    log.close()  # everything pending, and only whole lines
+    last = read_log(p).records[-1]
+    assert last["k"] == "tick" and last["e"] == [1.0, 2.0, 0.0, 0.0, None, None, 0.01, 0.01]
+    assert p.read_bytes().endswith(b"\n")

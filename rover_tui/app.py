@@ -215,6 +215,15 @@ class RoverApp(App[None]):
             for banner in screen.query(StatusBanner):
                 banner.show(self.view)
 
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        """The key of the screen on show is hidden from its footer (it would do nothing)."""
+        if action == "show" and parameters and self.screen_stack:
+            try:
+                return self.get_screen(str(parameters[0])) is not self.screen
+            except KeyError:
+                return True
+        return True
+
     def action_toggle_theme(self) -> None:
         self.theme = THEMES["light"] if self.theme == THEMES["dark"] else THEMES["dark"]
 

@@ -33,8 +33,6 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
 from textual.message import Message
-from textual.screen import Screen
-from textual.widgets import Footer
 
 from rover_tui.host.view import RoverView
 from rover_tui.nav.site import Site
@@ -42,6 +40,7 @@ from rover_tui.nav.types import RunState
 from rover_tui.widgets.banner import StatusBanner
 from rover_tui.widgets.compass import Compass
 from rover_tui.widgets.event_log import EventLog
+from rover_tui.widgets.footer import EstopFirst, OperatorFooter
 from rover_tui.widgets.link_health import LinkHealth
 from rover_tui.widgets.range_table import WIDE_COLS, RangeTable
 from rover_tui.widgets.replay_bar import ReplayBar, ReplayStatus
@@ -70,7 +69,7 @@ def _thin(points: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float],
     return (*points[-1 - ((len(points) - 1) // stride) * stride::stride],)
 
 
-class LiveScreen(Screen[None]):
+class LiveScreen(EstopFirst[None]):
     """See the module docstring."""
 
     CSS_PATH = "live.tcss"
@@ -78,10 +77,6 @@ class LiveScreen(Screen[None]):
     VERTICAL_BREAKPOINTS = [(0, "-short"), (TALL_ROWS, "-tall")]  # noqa: RUF012
 
     BINDINGS: ClassVar[list[BindingType]] = [
-        # The app's priority binding does the work; listing it here first puts E-STOP at
-        # the front of this screen's footer.
-        Binding("f12", "app.estop", "E-STOP", id="live.estop",
-                tooltip="Emergency stop (works on every screen, also while typing)."),
         Binding("u", "upload", "Upload", id="live.upload",
                 tooltip="Upload the Mission screen's mission to the rover."),
         Binding("s", "start", "Start", id="live.start",
@@ -144,7 +139,7 @@ class LiveScreen(Screen[None]):
             yield Compass(id="compass")
         yield RangeTable(id="ranges")
         yield EventLog(id="events")
-        yield Footer()
+        yield OperatorFooter()
 
     def on_mount(self) -> None:
         self.query_one("#state", StatePanel).border_title = "Mission"

@@ -22,11 +22,11 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.message import Message
-from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Static
+from textual.widgets import DataTable, Static
 
 from rover_tui.host.replay import LogInfo, list_logs
 from rover_tui.widgets.banner import StatusBanner
+from rover_tui.widgets.footer import EstopFirst, OperatorFooter
 
 __all__ = ["LogsScreen"]
 
@@ -40,16 +40,15 @@ def _size(n: int) -> str:
     return f"{n / 1024:.1f} KiB" if n >= 1024 else f"{n} B"
 
 
-class LogsScreen(Screen[None]):
+class LogsScreen(EstopFirst[None]):
     """See the module docstring."""
 
     CSS_PATH = "logs.tcss"
     AUTO_FOCUS = "#logs"
 
     BINDINGS: ClassVar[list[BindingType]] = [
-        Binding("f12", "app.estop", "E-STOP", id="logs.estop",
-                tooltip="Emergency stop of the live rover (the app's priority key)."),
-        Binding("enter", "replay", "Replay", id="logs.replay",
+        # priority: the table's own (hidden) enter binding would hide it from the footer
+        Binding("enter", "replay", "Replay", id="logs.replay", priority=True,
                 tooltip="Replay the selected log on the Live screen."),
         Binding("x", "export", "Export CSV", id="logs.export",
                 tooltip="Write the selected log's trajectory as CSV next to the log."),
@@ -76,7 +75,7 @@ class LogsScreen(Screen[None]):
         yield Static(id="logs-title")
         yield DataTable(id="logs", cursor_type="row", zebra_stripes=True)
         yield Static(id="logs-problems")
-        yield Footer()
+        yield OperatorFooter()
 
     def on_mount(self) -> None:
         table = self.query_one("#logs", DataTable)

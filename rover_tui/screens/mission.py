@@ -35,9 +35,8 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal
 from textual.message import Message
-from textual.screen import Screen
 from textual.timer import Timer
-from textual.widgets import Footer, Static, Tab, Tabs
+from textual.widgets import Static, Tab, Tabs
 
 from rover_tui.errors import ConfigError, Issue, MissionError
 from rover_tui.host.drafts import Draft, DraftStore, MissionFileError, YamlFolder
@@ -55,6 +54,7 @@ from rover_tui.nav.mission import (
 from rover_tui.nav.site import Site
 from rover_tui.nav.types import Pose2D
 from rover_tui.widgets.file_dialogs import ConfirmDialog, OpenFileDialog, SaveAsDialog, SaveTarget
+from rover_tui.widgets.footer import EstopFirst, OperatorFooter
 from rover_tui.widgets.formatting import step_kind
 from rover_tui.widgets.issues_panel import IssuesPanel
 from rover_tui.widgets.site_plot import SitePlot
@@ -87,7 +87,7 @@ def new_mission_text() -> str:
     return dump_mission(Mission("new-mission", _ORIGIN, (Forward(1.0),), "A new mission."))
 
 
-class MissionScreen(Screen[None]):
+class MissionScreen(EstopFirst[None]):
     """Plan, check, save and upload a mission (see the module docstring)."""
 
     CSS_PATH = "mission.tcss"
@@ -98,6 +98,8 @@ class MissionScreen(Screen[None]):
         (XWIDE_COLS, "-xwide"),
     ]
     AUTO_FOCUS = "#steps"
+    # After f12: upload, and (narrow) the pane switch, before the step list's keys.
+    FOOTER_FIRST = ("f5", "f3")
 
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("ctrl+o", "open", "Open", id="mission.open",
@@ -198,7 +200,7 @@ class MissionScreen(Screen[None]):
             yield self._yaml
             yield SitePlot(self._site, id="plot")
         yield IssuesPanel(id="issues", clean_text="✔ No issues: the mission can be uploaded")
-        yield Footer()
+        yield OperatorFooter()
 
     def on_mount(self) -> None:
         self.query_one("#plot", SitePlot).border_title = "Plan"
@@ -572,9 +574,6 @@ class MissionScreen(Screen[None]):
 
     def on_resize(self) -> None:
         self.refresh_bindings()  # "Next pane" only exists in the narrow layout
-        footer = self.query_one(Footer)
-        footer.compact = self.has_class("-narrow")
-        footer.show_command_palette = not footer.compact  # ctrl+p still works
 
     def action_next_pane(self) -> None:
         self.query_one("#mission-tabs", Tabs).action_next_tab()

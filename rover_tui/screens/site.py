@@ -25,13 +25,13 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
 from textual.message import Message
-from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Static
+from textual.widgets import DataTable, Static
 
 from rover_tui.errors import ConfigError, Issue
 from rover_tui.host.drafts import YamlFolder
 from rover_tui.nav.site import Site, load_site
 from rover_tui.widgets.file_dialogs import OpenFileDialog
+from rover_tui.widgets.footer import EstopFirst, OperatorFooter
 from rover_tui.widgets.formatting import MM_DIGITS, number
 from rover_tui.widgets.gdop_map import GdopGrade, GdopMap, legend_text
 from rover_tui.widgets.issues_panel import IssuesPanel
@@ -43,7 +43,7 @@ def _mm(value_m: float) -> str:
     return number(value_m * 1000.0, MM_DIGITS)
 
 
-class SiteScreen(Screen[None]):
+class SiteScreen(EstopFirst[None]):
     """Show a site and its GDOP map; load another site file."""
 
     CSS_PATH = "site.tcss"
@@ -101,7 +101,7 @@ class SiteScreen(Screen[None]):
                 yield Static(id="gdop-readout")
                 yield Static(id="gdop-legend")
         yield IssuesPanel(id="load-issues", with_file=True, title="Site file errors")
-        yield Footer()
+        yield OperatorFooter()
 
     def on_mount(self) -> None:
         table = self.query_one("#anchors", DataTable)

@@ -1,6 +1,6 @@
 """Modal dialogs for files: open (pick one of a folder's YAML files), save as, confirm.
 
-Each returns its answer with ``dismiss`` (``ModalScreen[T]``), so the caller pushes it
+Each returns its answer with ``dismiss`` (a ``ModalScreen[T]``), so the caller pushes it
 with a callback. They show what they are given and do no file I/O beyond asking whether a
 chosen name exists; reading and writing stay in ``host.drafts``.
 """
@@ -17,11 +17,11 @@ from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
-from textual.screen import ModalScreen
 from textual.widgets import Button, Input, Label, OptionList, Static
 from textual.widgets.option_list import Option
 
 from rover_tui.host.drafts import MissionFileError, YamlFolder
+from rover_tui.widgets.footer import ESTOP_BINDING, EstopFirstModal, OperatorFooter
 
 __all__ = ["ConfirmDialog", "OpenFileDialog", "SaveAsDialog", "SaveTarget"]
 
@@ -49,13 +49,13 @@ _CANCEL = Binding(
 )
 
 
-class OpenFileDialog(ModalScreen[Path | None]):
+class OpenFileDialog(EstopFirstModal[Path | None]):
     """Pick one of ``files``; returns its path, or None when cancelled."""
 
     DEFAULT_CSS = (
         "OpenFileDialog {" + DIALOG_CSS + "& OptionList { height: auto; max-height: 14; } }"
     )
-    BINDINGS: ClassVar[list[BindingType]] = [_CANCEL]
+    BINDINGS: ClassVar[list[BindingType]] = [ESTOP_BINDING, _CANCEL]
 
     def __init__(self, files: Sequence[Path], *, title: str, folder_label: str) -> None:
         super().__init__()
@@ -81,6 +81,7 @@ class OpenFileDialog(ModalScreen[Path | None]):
                     "Open", variant="primary", id="open", disabled=not self._files, compact=True
                 )
                 yield Button("Cancel", id="cancel", compact=True)
+        yield OperatorFooter()
 
     def on_mount(self) -> None:
         if self._files:
@@ -109,11 +110,11 @@ class SaveTarget:
     overwrite: bool
 
 
-class SaveAsDialog(ModalScreen[SaveTarget | None]):
+class SaveAsDialog(EstopFirstModal[SaveTarget | None]):
     """Ask for a file name in ``folder``; confirms before replacing an existing file."""
 
     DEFAULT_CSS = "SaveAsDialog {" + DIALOG_CSS + "}"
-    BINDINGS: ClassVar[list[BindingType]] = [_CANCEL]
+    BINDINGS: ClassVar[list[BindingType]] = [ESTOP_BINDING, _CANCEL]
 
     def __init__(self, folder: YamlFolder, *, initial_name: str, folder_label: str) -> None:
         super().__init__()
@@ -133,6 +134,7 @@ class SaveAsDialog(ModalScreen[SaveTarget | None]):
             with Horizontal(classes="dialog-buttons"):
                 yield Button("Save", variant="primary", id="save", compact=True)
                 yield Button("Cancel", id="cancel", compact=True)
+        yield OperatorFooter()
 
     def on_mount(self) -> None:
         self._check(self._initial_name)
@@ -187,11 +189,12 @@ class SaveAsDialog(ModalScreen[SaveTarget | None]):
         self.dismiss(None)
 
 
-class ConfirmDialog(ModalScreen[bool]):
+class ConfirmDialog(EstopFirstModal[bool]):
     """A yes/no question; returns True for yes. Escape answers no."""
 
     DEFAULT_CSS = "ConfirmDialog {" + DIALOG_CSS + "}"
     BINDINGS: ClassVar[list[BindingType]] = [
+        ESTOP_BINDING,
         Binding("escape", "answer(False)", "No", id="dialog.no",
                 tooltip="Answer no and close the dialog."),
     ]
@@ -213,6 +216,7 @@ class ConfirmDialog(ModalScreen[bool]):
             with Horizontal(classes="dialog-buttons"):
                 yield Button(self._yes, variant="warning", id="yes", compact=True)
                 yield Button(self._no, variant="primary", id="no", compact=True)
+        yield OperatorFooter()
 
     def on_mount(self) -> None:
         self.query_one("#no", Button).focus()

@@ -48,7 +48,7 @@ def health_text(link: LinkView) -> Text:
     text.append(f"   retries {link.retries}")
     text.append("\nerrors ", style="bold")
     refused = (f"crc {link.crc_errors} bad {link.bad_frames} auth {link.auth_failures}"
-               f" refused by rover {link.rover_auth_failures}")
+               f" rover refused {link.rover_auth_failures}")  # fits the 42-column panel
     alarming = link.auth_failures or link.rover_auth_failures
     text.append(refused, style="bold red" if alarming else "")
     if link.radio_tx_failures:

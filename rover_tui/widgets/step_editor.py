@@ -15,12 +15,12 @@ from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
-from textual.screen import ModalScreen
 from textual.widgets import Button, Input, Label, OptionList, Static
 from textual.widgets.option_list import Option
 
 from rover_tui.nav.mission import Mission, SiteLike, Step
 from rover_tui.widgets.file_dialogs import DIALOG_CSS
+from rover_tui.widgets.footer import ESTOP_BINDING, EstopFirstModal, OperatorFooter
 from rover_tui.widgets.step_form import (
     FIELDS,
     KINDS,
@@ -40,11 +40,15 @@ _KIND_HELP: Mapping[StepKind, str] = {
 }
 
 
-class StepKindPicker(ModalScreen[StepKind | None]):
+class StepKindPicker(EstopFirstModal[StepKind | None]):
     """Which kind of step to add; returns the kind, or None when cancelled."""
 
-    DEFAULT_CSS = "StepKindPicker {" + DIALOG_CSS + "& OptionList { height: auto; } }"
+    DEFAULT_CSS = (  # wide enough for the longest help line at 80 columns
+        "StepKindPicker {" + DIALOG_CSS
+        + "& > Vertical { width: 72; } & OptionList { height: auto; } }"
+    )
     BINDINGS: ClassVar[list[BindingType]] = [
+        ESTOP_BINDING,
         Binding("f", "pick('forward')", "Forward", id="mission.kind.forward",
                 tooltip="Add a forward step."),
         Binding("t", "pick('turn')", "Turn", id="mission.kind.turn", tooltip="Add a turn step."),
@@ -64,6 +68,7 @@ class StepKindPicker(ModalScreen[StepKind | None]):
                 ),
                 id="kinds",
             )
+        yield OperatorFooter()
 
     def on_mount(self) -> None:
         self.query_one("#kinds", OptionList).highlighted = 0
@@ -79,7 +84,7 @@ class StepKindPicker(ModalScreen[StepKind | None]):
         self.dismiss(None)
 
 
-class StepEditor(ModalScreen[Step | None]):
+class StepEditor(EstopFirstModal[Step | None]):
     """Edit (or create) step ``index`` of ``mission``; returns the valid step or None."""
 
     DEFAULT_CSS = (
@@ -97,6 +102,7 @@ class StepEditor(ModalScreen[Step | None]):
         }"""
     )
     BINDINGS: ClassVar[list[BindingType]] = [
+        ESTOP_BINDING,
         Binding("escape", "cancel", "Cancel", id="dialog.cancel",
                 tooltip="Close the form without changing the mission."),
     ]
@@ -147,6 +153,7 @@ class StepEditor(ModalScreen[Step | None]):
             with Horizontal(classes="dialog-buttons"):
                 yield Button("OK", variant="primary", id="ok", compact=True)
                 yield Button("Cancel", id="cancel", compact=True)
+        yield OperatorFooter()
 
     def on_mount(self) -> None:
         self._recheck()

@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-from textual.app import App
-
 from rover_tui.host.view import RoverView
 from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.screens.live import LiveScreen
 from rover_tui.widgets.replay_bar import ReplayStatus
+from tests.ui.snapshot_apps.operator_keys import OperatorKeysApp
 
 
-class LiveApp(App[None]):
+class LiveApp(OperatorKeysApp):
     def __init__(self, view: RoverView, *, theme: str = "textual-dark",
                  replay: ReplayStatus | None = None) -> None:
         super().__init__()

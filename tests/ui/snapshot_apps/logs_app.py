@@ -5,13 +5,12 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from pathlib import Path
 
-from textual.app import App
-
 from rover_tui.host.recorder import LogHeader, SessionRecorder, key_id
 from rover_tui.link.transport import LinkState
 from rover_tui.nav.mission import load_mission
 from rover_tui.screens.logs import LogsScreen
 from tests.host.fake_rover import KEY, FakeRover, Wire, session
+from tests.ui.snapshot_apps.operator_keys import OperatorKeysApp
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 
@@ -41,7 +40,7 @@ def make_logs(folder: Path) -> list[Path]:
             record_session(folder, datetime(2026, 12, 15, 14, 2, 40, tzinfo=UTC), 12.0)]
 
 
-class LogsApp(App[None]):
+class LogsApp(OperatorKeysApp):
     def __init__(self, folder: Path) -> None:
         super().__init__()
         self._folder = folder

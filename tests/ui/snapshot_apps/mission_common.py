@@ -9,18 +9,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from textual.app import App
 from textual.pilot import Pilot
 from textual.widgets import Input, TextArea
 
 from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.screens.mission import MissionScreen
+from tests.ui.snapshot_apps.operator_keys import OperatorKeysApp
 
 REPO = Path(__file__).resolve().parents[3]
 MISSIONS = REPO / "missions"
 
 
-class MissionSnapshotApp(App[None]):
+class MissionSnapshotApp(OperatorKeysApp):
     """Pushes ``MissionScreen(DEFAULT_SITE, missions/, no drafts, missions/<mission>)``."""
 
     TITLE = "rover-tui"

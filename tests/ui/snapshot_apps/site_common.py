@@ -4,18 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from textual.app import App
 from textual.pilot import Pilot
 
 from rover_tui.nav.site import DEFAULT_SITE, Site
 from rover_tui.screens.site import SiteScreen
+from tests.ui.snapshot_apps.operator_keys import OperatorKeysApp
 
 REPO = Path(__file__).resolve().parents[3]
 SITES = REPO / "sites"
 HERE = Path(__file__).resolve().parent
 
 
-class SiteSnapshotApp(App[None]):
+class SiteSnapshotApp(OperatorKeysApp):
     """Pushes ``SiteScreen(site, sites/)``."""
 
     TITLE = "rover-tui"

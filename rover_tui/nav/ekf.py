@@ -5,6 +5,9 @@ FRE readings per anchor, one LLS fix, a linear KF: ``kf_thesis``) by one extende
 filter (filterpy's ``ExtendedKalmanFilter``) that takes every single range as it arrives,
 so there is no averaging delay and no waiting for all anchors. It is pure: time comes in as
 ``t_s``, inputs are never modified, verdicts and estimates are frozen.
+The filter's logic is here; its vocabulary is in ``ekf_types``, its equations in
+``ekf_steps`` (arrays) and ``ekf_steps_float``, its two cores in ``ekf_engines`` and its
+input bookkeeping in ``ekf_drive``. This module re-exports their public API (``__all__``).
 
 State and models
 ----------------
@@ -88,13 +91,23 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 
 from rover_tui.errors import ConfigError, Issue
+from rover_tui.nav.ekf_drive import (
+    Bootstrap,
+    Drive,
+    active_target,
+    bootstrap_step,
+    drive_segments,
+    imu_direction,
+    switch_drive,
+    zupt_due,
+)
+from rover_tui.nav.ekf_engines import ENGINES, FilterpyCore, FloatCore
 from rover_tui.nav.ekf_steps import (
     DIM_X,
     GAIN_LEARN_MIN_S,
@@ -139,173 +152,37 @@ from rover_tui.nav.site import Site
 from rover_tui.nav.trilateration import LocateResult
 from rover_tui.nav.types import STOP, Estimate, WheelCommand
 
+# The filter and its steps' API, and (GAIN_LEARN_MIN_S, RANDOM_WALK, MotionTerms, Sym4, Vec4,
+# mean_pct, motion_matrices, range_update_sym) names importable here before the split.
 __all__ = [
     "DIM_X",
     "ENGINES",
+    "GAIN_LEARN_MIN_S",
     "IV",
+    "RANDOM_WALK",
     "AnchorSpec",
     "EkfParams",
     "MotionMode",
+    "MotionTerms",
     "RangeEkf",
     "RangeInnovation",
     "Reason",
     "SpeedTarget",
+    "Sym4",
+    "Vec4",
     "bootstrap_yaw_offset",
     "ekf_predict",
     "ekf_update_range",
+    "mean_pct",
+    "motion_matrices",
     "motion_mode",
     "motion_step",
     "range_model",
+    "range_update_sym",
     "state_estimate",
     "zupt_needed",
     "zupt_update",
 ]
-
-# -- the filter -----------------------------------------------------------------------------
-
-
-_STOPPED_TARGET = SpeedTarget(0.0, 0.0)  # relax to standstill
-
-
-@dataclass(frozen=True, slots=True)
-class _Drive:
-    """What the motion model remembers about the wheels (replaced, never mutated)."""
-
-    command: WheelCommand = STOP
-    mode: MotionMode = MotionMode.STOPPED
-    since_s: float = 0.0  # when the current mode / speed target began
-    target: SpeedTarget = _STOPPED_TARGET
-    gain_m_s_per_pct: float | None = None  # learnt PWM -> speed
-    pct_at_target: float = 0.0
-
-
-@dataclass(frozen=True, slots=True)
-class _Bootstrap:
-    """Track of one DRIVING segment while delta is unknown."""
-
-    x_m: float
-    y_m: float
-    sum_cos: float = 0.0
-    sum_sin: float = 0.0
-    n: int = 0
-
-
-ENGINES = ("float", "filterpy")
-"""Where x and P live and which code does the matrix algebra (same equations, see
-``ekf_steps``): "float" on Python floats (``*_sym`` steps, ~5x cheaper per range), or
-"filterpy": filterpy's ``ExtendedKalmanFilter`` ``predict`` / ``update`` on numpy arrays."""
-
-_FILTERPY_CLASS: type | None = None
-
-
-def _filterpy_class() -> type:
-    """filterpy's EKF with the state prediction supplied by the caller (imported on first
-    use: filterpy imports scipy.stats, a second of start-up the float engine does not need).
-
-    filterpy's ``predict`` computes ``x = F x + B u``; its docstring says to override
-    ``predict_x`` when the motion is nonlinear. Here ``u`` *is* f(x), computed by
-    ``motion_terms`` together with F (the Jacobian) and Q, so P = F P F' + Q is filterpy's.
-    """
-    global _FILTERPY_CLASS
-    if _FILTERPY_CLASS is None:
-        from filterpy.kalman import ExtendedKalmanFilter
-
-        class FilterpyEkf(ExtendedKalmanFilter):  # type: ignore[misc]  # filterpy is untyped
-            def predict_x(self, u: FloatArray) -> None:
-                self.x = u.reshape(DIM_X, 1)
-
-        _FILTERPY_CLASS = FilterpyEkf
-    return _FILTERPY_CLASS
-
-
-_P0: Sym4 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
-
-
-class _FloatCore:
-    """x and P as Python floats; P symmetric by construction (its upper triangle)."""
-
-    __slots__ = ("P", "x")
-
-    def __init__(self) -> None:
-        self.x: Vec4 = (0.0, 0.0, 0.0, 0.0)
-        self.P: Sym4 = _P0
-
-    def get(self) -> tuple[Vec4, Sym4]:
-        return self.x, self.P
-
-    def set(self, x: Vec4, P: Sym4) -> None:
-        self.x, self.P = x, P
-
-    def predict(self, m: MotionTerms) -> None:
-        self.x, self.P = m.x, predict_sym(self.P, m)  # (1), (2)
-
-    def update_range(self, range_m: float, h: float, hx: float, hy: float, R: float) -> None:
-        self.x, self.P = range_update_sym(self.x, self.P, hx, hy, range_m - h, R)
-
-    def zupt(self, sigma_m_s: float) -> None:
-        self.x, self.P = zupt_update_sym(self.x, self.P, sigma_m_s)
-
-    def set_offset(self, delta_rad: float, var_rad2: float) -> None:
-        """delta := ``delta_rad`` with variance ``var_rad2``, uncorrelated."""
-        x0, x1, x2, _ = self.x
-        p00, p01, p02, _, p11, p12, _, p22, _, _ = self.P
-        self.x = (x0, x1, x2, delta_rad)
-        self.P = (p00, p01, p02, 0.0, p11, p12, 0.0, p22, 0.0, var_rad2)
-
-    def inflate(self, position_m2: float, speed_m2_s2: float) -> None:
-        """Add to the position variances (both) and the speed variance."""
-        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self.P
-        self.P = (p00 + position_m2, p01, p02, p03, p11 + position_m2, p12, p13,
-                  p22 + speed_m2_s2, p23, p33)
-
-
-class _FilterpyCore:
-    """x and P inside filterpy's ``ExtendedKalmanFilter``; its ``predict`` and ``update``."""
-
-    __slots__ = ("ekf",)
-
-    def __init__(self) -> None:
-        self.ekf: Any = _filterpy_class()(dim_x=DIM_X, dim_z=1)
-
-    def get(self) -> tuple[Vec4, Sym4]:
-        x0, x1, x2, x3 = self.ekf.x.ravel().tolist()
-        return (x0, x1, x2, x3), sym_from_matrix(self.ekf.P)
-
-    def set(self, x: Vec4, P: Sym4) -> None:
-        self.ekf.x = np.array(x, dtype=np.float64).reshape(DIM_X, 1)
-        self.ekf.P = matrix_from_sym(P)
-
-    def predict(self, m: MotionTerms) -> None:
-        self.ekf.F, self.ekf.Q = motion_matrices(m)
-        self.ekf.predict(u=np.array(m.x))  # P = F P F' + Q (filterpy)
-
-    def update_range(self, range_m: float, h: float, hx: float, hy: float, R: float) -> None:
-        H = np.array([[hx, hy, 0.0, 0.0]])
-        self.ekf.update(
-            np.array([[range_m]]), lambda _x: H, lambda _x: np.array([[h]]), R=np.array([[R]])
-        )
-
-    def zupt(self, sigma_m_s: float) -> None:
-        xz, self.ekf.P = zupt_update(self.ekf.x.reshape(DIM_X), self.ekf.P, sigma_m_s)
-        self.ekf.x = xz.reshape(DIM_X, 1)
-
-    def set_offset(self, delta_rad: float, var_rad2: float) -> None:
-        P = np.asarray(self.ekf.P, dtype=np.float64).copy()
-        P[ID, :] = 0.0
-        P[:, ID] = 0.0
-        P[ID, ID] = var_rad2
-        xs = np.asarray(self.ekf.x, dtype=np.float64).reshape(DIM_X).copy()
-        xs[ID] = delta_rad
-        self.ekf.x = xs.reshape(DIM_X, 1)
-        self.ekf.P = P
-
-    def inflate(self, position_m2: float, speed_m2_s2: float) -> None:
-        P = self.ekf.P.copy()
-        P[IX, IX] += position_m2
-        P[IY, IY] += position_m2
-        P[IV, IV] += speed_m2_s2
-        self.ekf.P = P
-
 
 AnchorSpec = Site | Mapping[int, tuple[float, float, float]]
 
@@ -356,13 +233,11 @@ class RangeEkf:
             raise ConfigError(Issue("a range EKF needs at least one anchor", field="anchors"))
         self._gate_nis = self.params.gate_nis
         self._motion = motion_constants(self.params)  # squared once
-        self._core: _FloatCore | _FilterpyCore = (
-            _FloatCore() if engine == "float" else _FilterpyCore()
-        )
+        self._core: FloatCore | FilterpyCore = FloatCore() if engine == "float" else FilterpyCore()
         self._t_s: float | None = None
         self._heading_known = False
-        self._drive = _Drive()
-        self._boot: _Bootstrap | None = None
+        self._drive = Drive()
+        self._boot: Bootstrap | None = None
         self._imu: deque[tuple[float, float]] = deque(maxlen=self.IMU_BUFFER)
         self._yaw_ref: float | None = None  # last IMU yaw at or before the filter time
         self._yaw_ref_t: float = -math.inf
@@ -383,13 +258,13 @@ class RangeEkf:
     @property
     def x(self) -> FloatArray:
         """A copy of the state [x_m, y_m, v_m_s, delta_rad]."""
-        if isinstance(self._core, _FilterpyCore):
+        if isinstance(self._core, FilterpyCore):
             return np.asarray(self._core.ekf.x, dtype=np.float64).reshape(DIM_X).copy()
         return np.array(self._core.x, dtype=np.float64)
 
     @property
     def P(self) -> FloatArray:
-        if isinstance(self._core, _FilterpyCore):
+        if isinstance(self._core, FilterpyCore):
             return np.asarray(self._core.ekf.P, dtype=np.float64).copy()
         return matrix_from_sym(self._core.P)
 
@@ -422,7 +297,8 @@ class RangeEkf:
         self._last_wheels = wheels
         if self._t_s is None or t_s <= self._t_s:
             t_apply = self._t_s if self._t_s is not None else t_s
-            self._drive = self._switch(self._drive, wheels, t_apply, self._core.get()[0])
+            x = self._core.get()[0]
+            self._drive = switch_drive(self._drive, wheels, t_apply, x, self.params)
         else:
             self._wheels.append((t_s, wheels))
 
@@ -513,157 +389,35 @@ class RangeEkf:
     def _latest_yaw(self) -> float | None:
         return self._imu[-1][1] if self._imu else self._yaw_ref
 
-    def _switch(
-        self, drive: _Drive, wheels: WheelCommand, t_s: float, x: Sequence[float] | FloatArray
-    ) -> _Drive:
-        """The drive state after the command changes to ``wheels`` at ``t_s``."""
-        p = self.params
-        mode = motion_mode(wheels)
-        pct = mean_pct(wheels)
-        gain = drive.gain_m_s_per_pct
-        # Leaving (or re-targeting) a settled driving segment: learn m/s per % of PWM.
-        if (
-            drive.mode is MotionMode.DRIVING
-            and drive.pct_at_target != 0.0
-            and (t_s - drive.since_s >= GAIN_LEARN_MIN_S)
-        ):
-            learnt = float(x[IV]) / drive.pct_at_target
-            if learnt > 0.0:
-                gain = learnt
-        # (_Drive(...) spelled out rather than dataclasses.replace: this runs at every
-        # wheel command change, i.e. every control tick while driving.)
-        if mode is not MotionMode.DRIVING:
-            if mode is drive.mode:
-                return _Drive(wheels, mode, drive.since_s, drive.target, gain,
-                              drive.pct_at_target)
-            return _Drive(wheels, mode, t_s, _STOPPED_TARGET, gain, 0.0)
-        if drive.mode is MotionMode.DRIVING and abs(pct - drive.pct_at_target) <= (
-            p.speed_change_fraction * abs(drive.pct_at_target)
-        ):
-            # a steering tweak, not a new speed
-            return _Drive(wheels, drive.mode, drive.since_s, drive.target,
-                          drive.gain_m_s_per_pct, drive.pct_at_target)
-        if gain is None:
-            vt = math.copysign(p.nominal_speed_m_s, pct)
-            var = p.nominal_speed_std_m_s**2
-        else:
-            vt = gain * pct
-            var = p.learned_speed_std_m_s**2
-        return _Drive(wheels, mode, t_s, SpeedTarget(vt, var), gain, pct)
-
-    def _segments(
-        self, t_from: float, t_to: float, drive: _Drive, x: Sequence[float] | FloatArray
-    ) -> tuple[list[tuple[float, float, _Drive]], _Drive]:
-        """Split (t_from, t_to] at buffered command changes: [(start, end, drive)], final drive."""
-        if not self._wheels or self._wheels[0][0] > t_to:
-            return [(t_from, t_to, drive)], drive  # the common case: no change in between
-        out: list[tuple[float, float, _Drive]] = []
-        t0 = t_from
-        for t_change, cmd in self._wheels:
-            if t_change > t_to:
-                break
-            if t_change > t0:
-                out.append((t0, t_change, drive))
-                t0 = t_change
-            drive = self._switch(drive, cmd, t_change, x)
-        if t_to > t0:
-            out.append((t0, t_to, drive))
-        return out, drive
-
-    def _direction(
-        self,
-        t_from: float,
-        t_to: float,
-        ref: float | None,
-        extra: tuple[float, float] | None = None,
-    ) -> tuple[tuple[float, float, int], float | None]:
-        """Mean of the IMU yaw unit vectors over (t_from, t_to], counting the reference sample
-        ``ref`` (the last one at or before t_from); returns ((c, s, n), the last sample)."""
-        c = s = 0.0
-        n = 0
-        if ref is not None:
-            c, s, n = math.cos(ref), math.sin(ref), 1
-        for t_smp, yaw in self._imu:
-            if t_smp > t_to:
-                break
-            if t_smp > t_from:
-                c += math.cos(yaw)
-                s += math.sin(yaw)
-                n += 1
-                ref = yaw
-        if extra is not None and t_from < extra[0] <= t_to and extra[0] > self._imu_last_t():
-            c += math.cos(extra[1])
-            s += math.sin(extra[1])
-            n += 1
-            ref = extra[1]
-        if n == 0:
-            return (1.0, 0.0, 0), None
-        return (c / n, s / n, n), ref
-
-    def _imu_last_t(self) -> float:
-        return self._imu[-1][0] if self._imu else self._yaw_ref_t
-
-    def _active_target(self, drive: _Drive, t_s: float) -> SpeedTarget:
-        if drive.mode is MotionMode.DRIVING and t_s - drive.since_s > self.params.transition_s:
-            return RANDOM_WALK
-        return drive.target
-
-    def _zupt_due(self, drive: _Drive, t_s: float) -> bool:
-        return (
-            drive.mode is not MotionMode.DRIVING
-            and t_s - drive.since_s >= self.params.zupt_settle_s
-        )
-
     def _propagate(self, t_s: float) -> None:
         """Predict the filter to ``t_s`` through buffered wheel changes and IMU samples."""
         assert self._t_s is not None
         p = self.params
         core = self._core
         x, P = core.get()
-        segments, final = self._segments(self._t_s, t_s, self._drive, x)
+        segments, final = drive_segments(self._wheels, self._t_s, t_s, self._drive, x, p)
         for t0, t1, drive in segments:
-            dir_imu, _ = self._direction(t0, t1, self._yaw_ref)
-            target = self._active_target(drive, t0)
+            dir_imu, _ = imu_direction(self._imu, self._yaw_ref_t, t0, t1, self._yaw_ref)
+            target = active_target(drive, t0, p)
             m = motion_terms(x, t1 - t0, dir_imu, target, self._motion, self._heading_known)
             core.predict(m)
             x, P = core.get()
-            if self._zupt_due(drive, t1) and zupt_needed_sym(x, P, p.zupt_sigma_m_s):
+            if zupt_due(drive, t1, p) and zupt_needed_sym(x, P, p.zupt_sigma_m_s):
                 core.zupt(p.zupt_sigma_m_s)
                 x, P = core.get()
             while self._imu and self._imu[0][0] <= t1:
                 self._yaw_ref_t, self._yaw_ref = self._imu.popleft()
             if not self._heading_known:
-                self._bootstrap_step(drive, x, P, dir_imu)
+                self._boot, offset = bootstrap_step(self._boot, drive, x, P, dir_imu, p)
+                if offset is not None:  # delta is known from here on
+                    core.set_offset(*offset)
+                    self._heading_known = True
                 x, P = core.get()
         while self._wheels and self._wheels[0][0] <= t_s:
             self._wheels.pop(0)
         self._drive = final
         self._t_s = t_s
 
-    def _bootstrap_step(
-        self, drive: _Drive, x: Vec4, P: Sym4, dir_imu: tuple[float, float, int]
-    ) -> None:
-        """While delta is unknown: set it from one straight DRIVING segment's track."""
-        p = self.params
-        c, s, n = dir_imu
-        if drive.mode is not MotionMode.DRIVING:
-            self._boot = None
-            return
-        if self._boot is None:
-            self._boot = _Bootstrap(x[IX], x[IY])
-            return
-        b = self._boot
-        b = _Bootstrap(b.x_m, b.y_m, b.sum_cos + c * n, b.sum_sin + s * n, b.n + n)
-        self._boot = b
-        dx, dy = x[IX] - b.x_m, x[IY] - b.y_m
-        dist = math.hypot(dx, dy)
-        if dist < p.bootstrap_distance_m or b.n == 0:
-            return
-        delta = bootstrap_yaw_offset(dx, dy, b.sum_cos, b.sum_sin)
-        sigma = max(p.min_bootstrap_std_rad, math.sqrt(2.0 * (P[0] + P[4])) / dist)
-        self._core.set_offset(delta, sigma * sigma)
-        self._heading_known = True
-        self._boot = None
 
     # -- range update -------------------------------------------------------------------------
 
@@ -748,7 +502,7 @@ class RangeEkf:
         is moved back along the velocity and P is left as is."""
         if self._t_s is None:
             raise ConfigError(Issue("RangeEkf.estimate before initialize"))
-        if isinstance(self._core, _FilterpyCore):
+        if isinstance(self._core, FilterpyCore):
             return self._estimate_arrays(now_s, imu_yaw_rad)
         p = self.params
         x, P = self._core.get()
@@ -756,14 +510,14 @@ class RangeEkf:
         yaw_now = imu_yaw_rad if imu_yaw_rad is not None else self._latest_yaw()
         if now_s > self._t_s:
             ref = self._yaw_ref
-            segments, _ = self._segments(self._t_s, now_s, self._drive, x)
+            segments, _ = drive_segments(self._wheels, self._t_s, now_s, self._drive, x, p)
             for t0, t1, drive in segments:
-                dir_imu, last = self._direction(t0, t1, ref, extra)
+                dir_imu, last = imu_direction(self._imu, self._yaw_ref_t, t0, t1, ref, extra)
                 ref = last if last is not None else ref
-                target = self._active_target(drive, t0)
+                target = active_target(drive, t0, p)
                 m = motion_terms(x, t1 - t0, dir_imu, target, self._motion, self._heading_known)
                 x, P = m.x, predict_sym(P, m)
-                if self._zupt_due(drive, t1) and zupt_needed_sym(x, P, p.zupt_sigma_m_s):
+                if zupt_due(drive, t1, p) and zupt_needed_sym(x, P, p.zupt_sigma_m_s):
                     x, P = zupt_update_sym(x, P, p.zupt_sigma_m_s)
         elif now_s < self._t_s and self._heading_known and yaw_now is not None:
             back = (self._t_s - now_s) * x[IV]
@@ -780,13 +534,13 @@ class RangeEkf:
         yaw_now = imu_yaw_rad if imu_yaw_rad is not None else self._latest_yaw()
         if now_s > self._t_s:
             ref = self._yaw_ref
-            segments, _ = self._segments(self._t_s, now_s, self._drive, x)
+            segments, _ = drive_segments(self._wheels, self._t_s, now_s, self._drive, x, p)
             for t0, t1, drive in segments:
-                dir_imu, last = self._direction(t0, t1, ref, extra)
+                dir_imu, last = imu_direction(self._imu, self._yaw_ref_t, t0, t1, ref, extra)
                 ref = last if last is not None else ref
-                target = self._active_target(drive, t0)
+                target = active_target(drive, t0, p)
                 x, P = ekf_predict(x, P, t1 - t0, dir_imu, target, p, self._heading_known)
-                if self._zupt_due(drive, t1) and zupt_needed(x, P, p.zupt_sigma_m_s):
+                if zupt_due(drive, t1, p) and zupt_needed(x, P, p.zupt_sigma_m_s):
                     x, P = zupt_update(x, P, p.zupt_sigma_m_s)
         elif now_s < self._t_s and self._heading_known and yaw_now is not None:
             back = (self._t_s - now_s) * float(x[IV])

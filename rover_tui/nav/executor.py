@@ -25,10 +25,7 @@ Pure like the rest of ``nav``: time comes in as ``t_s``; no clocks, ports or thr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
-from enum import Enum
 
-from rover_tui.errors import ConfigError
 from rover_tui.nav.control import (
     ControlParams,
     LineDiagnostics,
@@ -39,143 +36,36 @@ from rover_tui.nav.control import (
     YawState,
     line_errors,
 )
+from rover_tui.nav.executor_types import (
+    CommandResult,
+    EventKind,
+    ExecutorEvent,
+    ExecutorOutput,
+    ExecutorParams,
+    ExecutorSnapshot,
+    FaultKind,
+    SensorHealth,
+    expected_duration_s,
+    stale_sensors,
+)
 from rover_tui.nav.geometry import angle_diff, wrap_angle
 from rover_tui.nav.mission import Leg, LegKind, Plan
 from rover_tui.nav.mission import plan_id as plan_id_of
-from rover_tui.nav.types import STOP, Estimate, OperatorCommand, Pose2D, RunState, WheelCommand
+from rover_tui.nav.types import STOP, Estimate, OperatorCommand, RunState, WheelCommand
 
+# The state machine, and its inputs and outputs (moved to ``executor_types``, importable here).
+__all__ = [
+    "CommandResult",
+    "EventKind",
+    "ExecutorEvent",
+    "ExecutorOutput",
+    "ExecutorParams",
+    "ExecutorSnapshot",
+    "FaultKind",
+    "MissionExecutor",
+    "SensorHealth",
+]
 
-@dataclass(frozen=True, slots=True)
-class ExecutorParams:
-    """Safety limits and timing of the mission state machine."""
-
-    position_timeout_s: float = 1.5
-    """No valid position fix for this long during a forward leg is a fault (s). The thesis's
-    fixes took ~0.8 s each, so this tolerates about one missed fix."""
-    imu_timeout_s: float = 0.25
-    """No IMU sample for this long during a forward or turn leg is a fault (s); the MTi-3
-    sends at 100 Hz."""
-    step_timeout_factor: float = 2.0
-    """A leg may take this many times its expected duration..."""
-    step_timeout_margin_s: float = 5.0
-    """...plus this (s), before it is a fault."""
-    start_tolerance_m: float = 0.25
-    """START is refused when the rover is farther than this from the plan's start (m)."""
-    stop_settle_s: float = 0.4
-    """After a forward stop, wait this long for the rover to stop rolling before measuring
-    the achieved error and starting the next leg (s)."""
-    overshoot_report_m: float = 0.01
-    """A forward leg that finds itself past its target by more than this when it stops
-    emits an OVERSHOOT event (m); smaller ones are estimate noise."""
-    max_overshoot_m: float = 0.10
-    """Overshooting a target by more than this (a late fix passed it) is a fault (m)."""
-    max_cross_track_m: float = 0.5
-    """Being farther than this from the leg's line is a fault (m)."""
-    max_dt_s: float = 0.1
-    """The rate limit never uses more than this as the time since the last command (s), so
-    a stalled loop cannot license a big PWM jump."""
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not math.isfinite(value) or value <= 0:
-                raise ConfigError(
-                    f"ExecutorParams.{f.name}: expected a finite value > 0, got {value!r}"
-                )
-
-
-@dataclass(frozen=True, slots=True)
-class SensorHealth:
-    """When the runner last had good data, on the same clock as ``t_s`` (None: never)."""
-
-    last_position_t_s: float | None = None
-    """Time of the last valid position fix / range update the estimate used."""
-    last_imu_t_s: float | None = None
-    """Time of the last IMU sample."""
-
-
-class EventKind(Enum):
-    LOADED = "loaded"
-    STARTED = "started"
-    STEP_STARTED = "step_started"
-    STEP_COMPLETED = "step_completed"
-    OVERSHOOT = "overshoot"
-    PAUSED = "paused"
-    RESUMED = "resumed"
-    ABORTED = "aborted"
-    ESTOPPED = "estopped"
-    RESET = "reset"
-    COMPLETED = "completed"
-    FAULT = "fault"
-
-
-class FaultKind(Enum):
-    POSITION_LOST = "position_lost"
-    IMU_SILENT = "imu_silent"
-    STEP_TIMEOUT = "step_timeout"
-    OVERSHOOT = "overshoot"
-    OFF_PATH = "off_path"
-
-
-@dataclass(frozen=True, slots=True)
-class ExecutorEvent:
-    t_s: float
-    kind: EventKind
-    message: str
-    step_index: int | None = None
-    """0-based index into the mission's steps."""
-    leg_index: int | None = None
-    along_track_error_m: float | None = None
-    """STEP_COMPLETED after a forward/goto: distance still to go (+ short, - past)."""
-    cross_track_error_m: float | None = None
-    heading_error_rad: float | None = None
-    """STEP_COMPLETED: achieved minus planned heading."""
-    fault: FaultKind | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class CommandResult:
-    accepted: bool
-    reason: str
-    """Why it was refused, or what happened."""
-    state: RunState
-    events: tuple[ExecutorEvent, ...] = ()
-
-
-@dataclass(frozen=True, slots=True)
-class ExecutorOutput:
-    t_s: float
-    state: RunState
-    command: WheelCommand
-    """What to send to the motors this cycle: STOP unless RUNNING."""
-    step_index: int | None
-    step_count: int
-    leg_index: int | None
-    leg_count: int
-    leg: Leg | None
-    target: Pose2D | None
-    line: LineDiagnostics | None
-    turn: TurnDiagnostics | None
-    events: tuple[ExecutorEvent, ...]
-
-
-@dataclass(frozen=True, slots=True)
-class ExecutorSnapshot:
-    """A small view for telemetry and the TUI."""
-
-    state: RunState
-    plan_id: int | None
-    step_index: int | None
-    step_count: int
-    leg_index: int | None
-    leg_count: int
-    leg_kind: LegKind | None
-    target: Pose2D | None
-    cross_track_m: float | None
-    along_remaining_m: float | None
-    heading_error_rad: float | None
-    fault: FaultKind | None
-    fault_reason: str | None
 
 
 _RESETTABLE = (RunState.ESTOPPED, RunState.FAULT, RunState.ABORTED, RunState.COMPLETED)
@@ -480,36 +370,19 @@ class MissionExecutor:
     def _stale_sensors(
         self, t_s: float, *, need_position: bool, need_imu: bool
     ) -> tuple[FaultKind, str] | None:
-        h = self._health
-        p = self.params
-        if need_position:
-            if self._estimate is None or h.last_position_t_s is None:
-                return FaultKind.POSITION_LOST, "no position estimate yet"
-            age = t_s - h.last_position_t_s
-            if age > p.position_timeout_s:
-                return (
-                    FaultKind.POSITION_LOST,
-                    f"no valid position fix for {age:.2f} s (limit {p.position_timeout_s} s)",
-                )
-        if need_imu:
-            if self._yaw.state is None or h.last_imu_t_s is None:
-                return FaultKind.IMU_SILENT, "no IMU yaw yet"
-            age = t_s - h.last_imu_t_s
-            if age > p.imu_timeout_s:
-                return (
-                    FaultKind.IMU_SILENT,
-                    f"IMU silent for {age:.2f} s (limit {p.imu_timeout_s} s)",
-                )
-        return None
+        return stale_sensors(
+            self._health,
+            self._estimate is not None,
+            self._yaw.state is not None,
+            t_s,
+            self.params,
+            need_position=need_position,
+            need_imu=need_imu,
+        )
 
     def _expected_s(self, leg: Leg) -> float:
-        c = self.control
-        if leg.kind is LegKind.FORWARD:
-            ramp_s = max(c.left_base_pct / c.left_rate_pct_s, c.right_base_pct / c.right_rate_pct_s)
-            return leg.distance_m / max(leg.speed_m_s, 1e-3) + ramp_s + self.params.stop_settle_s
-        if leg.kind is LegKind.TURN:
-            return abs(leg.turn_rad) / c.nominal_turn_rate_rad_s + c.turn_settle_s + 1.0
-        return leg.duration_s
+        return expected_duration_s(leg, self.control, self.params)
+
 
     def timeout_s(self, leg: Leg) -> float:
         """How long ``leg`` may take before it is a STEP_TIMEOUT fault."""

@@ -6,10 +6,11 @@ is cut back into frames. It knows nothing about keys, timers or sessions: the ta
 frame is verified by the endpoints (``hostlink_session``) with ``hostlink_auth``, because a
 decoder in ``rover-decode`` must be able to show a frame without knowing the key.
 
-The message dataclasses live in ``hostlink_messages`` and ``hostlink_telemetry`` and the
-byte-level helpers in ``hostlink_wire`` (only to keep modules small); this module
-re-exports every public name, so import from here: ``from rover_tui.link.hostlink import
-Telemetry, LinkDecoder, encode``.
+The wire enumerations live in ``hostlink_enums``, the message dataclasses in
+``hostlink_messages`` (control), ``hostlink_telemetry`` (estimate, log lines) and
+``hostlink_ranges`` (range reports), and the byte-level helpers in ``hostlink_wire`` (only
+to keep modules small); this module re-exports every public name, so import from here:
+``from rover_tui.link.hostlink import Telemetry, LinkDecoder, encode``.
 
 The normative description, with offsets, units and worked hex examples, is
 ``docs/link-protocol.md``; section numbers below (``§4.3``) refer to it.
@@ -38,35 +39,36 @@ from typing import TypeAlias
 
 from rover_tui.errors import LinkProtocolError
 from rover_tui.link.framing import BadFrame, DecoderStats, RejectReason
+from rover_tui.link.hostlink_enums import (
+    LogLevel,
+    MsgType,
+    RangeVerdict,
+    Reason,
+    TelemetryFlags,
+    UploadStage,
+    is_host_to_rover,
+    is_rover_to_host,
+)
 from rover_tui.link.hostlink_messages import (
     Command,
     CommandAck,
     Fragment,
     GetParam,
     HostHeartbeat,
-    LogLevel,
-    MsgType,
     ParamValue,
-    RangeVerdict,
-    Reason,
     RoverHeartbeat,
     SetParam,
-    TelemetryFlags,
     Unsupported,
     UploadAck,
     UploadBegin,
     UploadChunk,
     UploadCommit,
     UploadResult,
-    UploadStage,
-    is_host_to_rover,
-    is_rover_to_host,
 )
+from rover_tui.link.hostlink_ranges import AnchorRange, RangeBatch
 from rover_tui.link.hostlink_telemetry import (
-    AnchorRange,
     Fix,
     LogEvent,
-    RangeBatch,
     StateCovariance,
     Telemetry,
 )

@@ -12,52 +12,41 @@ The host cannot send anything until it has verified one rover heartbeat: the hea
 gives the boot id every host frame is tagged for and the counter high-water mark it must
 start above (docs/link-protocol.md §6). ``ready`` says when that has happened; requests
 before it raise ``LinkNotReady``.
-"""
 
+The requests and the upload in flight, with their retries, timeouts and RTT estimate, are
+a collaborator, ``hostlink_host_requests.HostRequests``; this module owns the session:
+receiving, authentication, boot changes, heartbeats and link liveness.
+"""
 from __future__ import annotations
 
 import secrets
-from dataclasses import dataclass, field
-from typing import Literal
 
 from rover_tui.errors import LinkProtocolError
 from rover_tui.link.framing import BadFrame
 from rover_tui.link.hostlink import (
     DEFAULT_CHUNK_BYTES,
-    MAX_CHUNK_BYTES,
-    Command,
     CommandAck,
     Fragment,
     FragmentReassembler,
-    GetParam,
     HostHeartbeat,
     LinkFrame,
     LogEvent,
     Message,
-    MsgType,
     ParamValue,
     RangeBatch,
     Reason,
     RoverHeartbeat,
-    SetParam,
     Telemetry,
     Unsupported,
     UploadAck,
-    UploadBegin,
-    UploadChunk,
-    UploadCommit,
     UploadResult,
-    UploadStage,
     is_rover_to_host,
     parse_header,
-    plan_id_of,
 )
 from rover_tui.link.hostlink_auth import Direction, ReplayGuard, TagKey
 from rover_tui.link.hostlink_events import (
     AuthRejected,
     AuthRejectReason,
-    CommandAcked,
-    CommandFailed,
     EventReceived,
     HeartbeatReceived,
     HostEvent,
@@ -68,17 +57,12 @@ from rover_tui.link.hostlink_events import (
     LinkNotReady,
     LinkRestored,
     Outbox,
-    ParamAcked,
-    ParamValueReceived,
     PeerUnsupported,
     RangesReceived,
-    RequestKind,
     RoverRebooted,
     TelemetryReceived,
-    UploadFailed,
-    UploadProgress,
-    UploadSucceeded,
 )
+from rover_tui.link.hostlink_host_requests import HostRequests
 from rover_tui.link.hostlink_wire import SEQ_MAX
 from rover_tui.nav.types import OperatorCommand, RunState
 
@@ -86,52 +70,6 @@ __all__ = ["COUNTER_RESTART_MARGIN", "HostEndpoint"]
 
 COUNTER_RESTART_MARGIN = 1024  # §6.3: at least this far above the rover's high-water mark
 _COUNTER_JITTER = 1 << 20
-# Stop commands jump the outgoing queue (ahead of upload chunks).
-_PRIORITY = frozenset({OperatorCommand.ESTOP, OperatorCommand.ABORT, OperatorCommand.PAUSE})
-_MAX_CHUNKS = 0xFFFF
-_KIND_TYPE: dict[RequestKind, MsgType] = {
-    "command": MsgType.COMMAND, "set_param": MsgType.SET_PARAM, "get_param": MsgType.GET_PARAM,
-}
-
-
-@dataclass(slots=True)
-class _Request:
-    request_id: int
-    kind: RequestKind
-    command: OperatorCommand | None
-    plan_id: int
-    name: str
-    value: float | None
-    first_sent_s: float
-    last_sent_s: float
-    attempts: int = 1
-    sent_ref_ms: int = -1
-    """The rover-time reference the newest copy carried."""
-    refusal: CommandAck | None = None
-    """A STALE_REQUEST refusal held back while a fresher copy may still succeed."""
-
-
-@dataclass(slots=True)
-class _ChunkTry:
-    first_sent_s: float
-    last_sent_s: float
-    attempts: int = 1
-
-
-@dataclass(slots=True)
-class _Upload:
-    transfer_id: int
-    plan_id: int
-    chunks: list[bytes]
-    chunk_bytes: int
-    total_bytes: int
-    phase: Literal["begin", "chunks", "commit"]
-    phase_started_s: float
-    last_sent_s: float
-    attempts: int = 1
-    acked: set[int] = field(default_factory=set)
-    in_flight: dict[int, _ChunkTry] = field(default_factory=dict)
-    next_index: int = 0
 
 
 class HostEndpoint:
@@ -175,11 +113,9 @@ class HostEndpoint:
         self._guard = ReplayGuard()
         self._reassembler = FragmentReassembler(timeout_s=self.config.fragment_timeout_s)
         self._heartbeat: RoverHeartbeat | None = None
-        self._rover_time_ref_ms = 0
         self._rover_state = RunState.IDLE
         self._rover_plan_id = 0
-        self._requests: dict[int, _Request] = {}
-        self._upload: _Upload | None = None
+        self._work = HostRequests(self._out, self.config)
         self._deferred: list[HostEvent] = []
         self._last_rover_s: float | None = None
         self._last_heartbeat_s: float | None = None
@@ -189,11 +125,8 @@ class HostEndpoint:
         self._frames_lost = 0
         self._duplicates = 0
         self._auth_failures = 0
-        self._retries = 0
         self._reassembly_errors = 0
         self._nacked: set[tuple[int, int]] = set()
-        self._rtt_last_s: float | None = None
-        self._rtt_smoothed_s: float | None = None
 
     # --- Read-only state -------------------------------------------------------------
 
@@ -224,11 +157,11 @@ class HostEndpoint:
 
     @property
     def pending_requests(self) -> int:
-        return len(self._requests)
+        return len(self._work.requests)
 
     @property
     def uploading(self) -> bool:
-        return self._upload is not None
+        return self._work.upload is not None
 
     def link_ok(self, now_s: float) -> bool:
         return (self._last_rover_s is not None
@@ -244,9 +177,9 @@ class HostEndpoint:
             crc_errors=self._in.crc_errors,
             bad_frames=self._in.bad_frames + self._reassembly_errors,
             auth_failures=self._auth_failures,
-            retries=self._retries,
-            rtt_last_s=self._rtt_last_s,
-            rtt_smoothed_s=self._rtt_smoothed_s,
+            retries=self._work.retries,
+            rtt_last_s=self._work.rtt_last_s,
+            rtt_smoothed_s=self._work.rtt_smoothed_s,
             last_heartbeat_s=hb,
             heartbeat_age_s=None if hb is None else now_s - hb,
             rover_auth_failures=0 if self._heartbeat is None else self._heartbeat.auth_failures,
@@ -270,23 +203,11 @@ class HostEndpoint:
         """Heartbeats, retries, timeouts; call it at least every ~100 ms."""
         events = self._take_deferred()
         if self._out.exhausted:
-            self._fail_everything(Reason.COUNTER_EXHAUSTED, now_s, events)
+            self._work.fail_all(Reason.COUNTER_EXHAUSTED, now_s, events)
         if self.ready and (self._last_sent_heartbeat_s is None or now_s
                            - self._last_sent_heartbeat_s >= self.config.heartbeat_interval_s):
             self.send_heartbeat(now_s)
-        cfg = self.config
-        for req in list(self._requests.values()):
-            if now_s - req.first_sent_s >= cfg.request_timeout_s:
-                if req.refusal is not None:  # the rover's own word beats a timeout
-                    self._finish_request(req, req.refusal, now_s, events)
-                else:
-                    self._fail_request(req, Reason.TIMEOUT, now_s, events)
-            elif now_s - req.last_sent_s >= cfg.retry_interval_s:
-                req.attempts += 1
-                req.last_sent_s = now_s
-                self._retries += 1
-                self._send_request(req)
-        self._poll_upload(now_s, events)
+        self._work.poll(now_s, events)
         self._reassembler.expire(now_s)
         if self._link_up and not self.link_ok(now_s):
             self._link_up = False
@@ -317,152 +238,28 @@ class HostEndpoint:
                 raise LinkProtocolError("START needs the plan id the operator expects")
         elif plan_id not in (None, 0):
             raise LinkProtocolError(f"{cmd.name} takes no plan id")
-        return self._new_request("command", cmd, plan_id or 0, "", None, now_s)
+        return self._work.new_request("command", cmd, plan_id or 0, "", None, now_s)
 
     def set_param(self, name: str, value: float, now_s: float) -> int:
         """Set a rover parameter (``link.telemetry_hz`` and ``link.ranges_hz`` set the
         stream rates); answered by ``ParamAcked``."""
-        return self._new_request("set_param", None, 0, name, value, now_s)
+        return self._work.new_request("set_param", None, 0, name, value, now_s)
 
     def get_param(self, name: str, now_s: float) -> int:
         """Read a parameter; answered by ``ParamValueReceived`` (or ``ParamAcked`` refused)."""
-        return self._new_request("get_param", None, 0, name, None, now_s)
+        return self._work.new_request("get_param", None, 0, name, None, now_s)
 
     def upload(self, plan_bytes: bytes, now_s: float, *,
                chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> int:
         """Start uploading a plan (replacing any upload in progress, which fails with
         SUPERSEDED); returns the transfer id. Its plan id is ``plan_id_of(plan_bytes)``."""
-        if not plan_bytes:
-            raise LinkProtocolError("an empty plan cannot be uploaded")
-        if not 1 <= chunk_bytes <= MAX_CHUNK_BYTES:
-            raise LinkProtocolError(f"chunk_bytes {chunk_bytes} outside 1..{MAX_CHUNK_BYTES}")
-        chunks = [bytes(plan_bytes[i : i + chunk_bytes])
-                  for i in range(0, len(plan_bytes), chunk_bytes)]
-        if len(chunks) > _MAX_CHUNKS:
-            raise LinkProtocolError(f"{len(plan_bytes)} B needs more than {_MAX_CHUNKS} chunks")
-        tid = self._out.reserve()
-        if self._upload is not None:
-            self._fail_upload(Reason.SUPERSEDED, "a newer upload replaced this one", now_s,
-                              self._deferred)
-        self._upload = _Upload(tid, plan_id_of(plan_bytes), chunks, chunk_bytes,
-                               len(plan_bytes), "begin", now_s, now_s)
-        self._send_begin(self._upload)
-        return tid
+        return self._work.start_upload(plan_bytes, now_s, chunk_bytes, self._deferred)
 
-    # --- Internals: sending ------------------------------------------------------------
+    # --- Internals: receiving ------------------------------------------------------------
 
     def _take_deferred(self) -> list[HostEvent]:
         events, self._deferred = self._deferred, []
         return events
-
-    def _new_request(self, kind: RequestKind, cmd: OperatorCommand | None, plan_id: int,
-                     name: str, value: float | None, now_s: float) -> int:
-        rid = self._out.reserve()
-        req = _Request(rid, kind, cmd, plan_id, name, value, now_s, now_s)
-        self._send_request(req)  # validates the fields before the request is registered
-        self._requests[rid] = req
-        return rid
-
-    def _request_message(self, req: _Request) -> Message:
-        ref = self._rover_time_ref_ms
-        if req.kind == "command":
-            assert req.command is not None
-            return Command(req.request_id, ref, req.command, req.plan_id)
-        if req.kind == "set_param":
-            assert req.value is not None
-            return SetParam(req.request_id, ref, req.name, req.value)
-        return GetParam(req.request_id, ref, req.name)
-
-    def _send_request(self, req: _Request) -> None:
-        self._out.discard(req.request_id)  # an unsent older copy is worthless now
-        req.sent_ref_ms = self._rover_time_ref_ms
-        self._out.put(self._request_message(req), owner=req.request_id,
-                      priority=req.command in _PRIORITY)
-
-    def _send_begin(self, u: _Upload) -> None:
-        self._out.put(UploadBegin(u.transfer_id, self._rover_time_ref_ms, u.plan_id,
-                                  u.total_bytes, len(u.chunks), u.chunk_bytes),
-                      owner=u.transfer_id)
-
-    def _send_commit(self, u: _Upload) -> None:
-        self._out.put(UploadCommit(u.transfer_id, self._rover_time_ref_ms), owner=u.transfer_id)
-
-    def _send_chunk(self, u: _Upload, index: int) -> None:
-        self._out.put(UploadChunk(u.transfer_id, index, u.chunks[index]), owner=u.transfer_id)
-
-    def _fill_window(self, u: _Upload, now_s: float) -> None:
-        while len(u.in_flight) < self.config.window and u.next_index < len(u.chunks):
-            i = u.next_index
-            u.next_index += 1
-            if i in u.acked:
-                continue
-            u.in_flight[i] = _ChunkTry(now_s, now_s)
-            self._send_chunk(u, i)
-
-    def _rtt_sample(self, rtt_s: float) -> None:
-        self._rtt_last_s = rtt_s
-        s = self._rtt_smoothed_s
-        self._rtt_smoothed_s = rtt_s if s is None else 0.875 * s + 0.125 * rtt_s  # RFC 6298
-
-    # --- Internals: failures -------------------------------------------------------------
-
-    def _fail_request(self, req: _Request, reason: Reason, now_s: float,
-                      events: list[HostEvent]) -> None:
-        del self._requests[req.request_id]
-        self._out.discard(req.request_id)
-        events.append(CommandFailed(req.request_id, req.kind, req.command, reason, now_s))
-
-    def _fail_upload(self, reason: Reason, text: str, now_s: float,
-                     events: list[HostEvent]) -> None:
-        u = self._upload
-        if u is None:
-            return
-        self._upload = None
-        self._out.discard(u.transfer_id)
-        # The rover can only have accepted a plan it was asked to commit.
-        events.append(UploadFailed(u.transfer_id, u.plan_id, reason, text,
-                                   outcome_known=u.phase != "commit", now_s=now_s))
-
-    def _fail_everything(self, reason: Reason, now_s: float, events: list[HostEvent]) -> None:
-        for req in list(self._requests.values()):
-            self._fail_request(req, reason, now_s, events)
-        self._fail_upload(reason, reason.name.lower(), now_s, events)
-
-    def _poll_upload(self, now_s: float, events: list[HostEvent]) -> None:
-        u = self._upload
-        if u is None:
-            return
-        cfg = self.config
-        if u.phase == "begin":
-            if now_s - u.phase_started_s >= cfg.request_timeout_s:
-                self._fail_upload(Reason.TIMEOUT, "no answer to UploadBegin", now_s, events)
-            elif now_s - u.last_sent_s >= cfg.retry_interval_s:
-                u.last_sent_s = now_s
-                u.attempts += 1
-                self._retries += 1
-                self._send_begin(u)
-        elif u.phase == "chunks":
-            for index, tr in sorted(u.in_flight.items()):
-                if now_s - tr.last_sent_s < cfg.chunk_retry_s:
-                    continue
-                if tr.attempts >= cfg.chunk_max_attempts:
-                    self._fail_upload(Reason.TIMEOUT, f"chunk {index} not acknowledged", now_s,
-                                      events)
-                    return
-                tr.attempts += 1
-                tr.last_sent_s = now_s
-                self._retries += 1
-                self._send_chunk(u, index)
-            self._fill_window(u, now_s)
-        else:
-            if now_s - u.phase_started_s >= cfg.verdict_timeout_s:
-                self._fail_upload(Reason.TIMEOUT, "no verdict after commit", now_s, events)
-            elif now_s - u.last_sent_s >= cfg.commit_retry_s:
-                u.last_sent_s = now_s
-                self._retries += 1
-                self._send_commit(u)
-
-    # --- Internals: receiving ------------------------------------------------------------
 
     def _handle(self, items: list[LinkFrame | BadFrame], now_s: float) -> list[HostEvent]:
         events = self._take_deferred()
@@ -544,7 +341,7 @@ class HostEndpoint:
         self._reassembler = FragmentReassembler(timeout_s=self.config.fragment_timeout_s)
         if old is not None:
             self._old_boots.add(old)
-            self._fail_everything(Reason.ROVER_REBOOTED, now_s, events)
+            self._work.fail_all(Reason.ROVER_REBOOTED, now_s, events)
             self._out.clear()
             events.append(RoverRebooted(old, boot, now_s))
 
@@ -559,13 +356,15 @@ class HostEndpoint:
         elif isinstance(msg, LogEvent):
             events.append(EventReceived(msg, now_s))
         elif isinstance(msg, CommandAck):
-            self._on_ack(msg, now_s, events)
+            self._work.on_ack(msg, now_s, events)
         elif isinstance(msg, ParamValue):
-            self._on_param_value(msg, now_s, events)
+            self._work.on_param_value(msg, now_s, events)
         elif isinstance(msg, UploadAck):
-            self._on_upload_ack(msg, now_s, events)
+            self._work.on_upload_ack(msg, now_s, events)
         elif isinstance(msg, UploadResult):
-            self._on_upload_result(msg, now_s, events)
+            plan_id = self._work.on_upload_result(msg, now_s, events)
+            if plan_id is not None:
+                self._rover_plan_id = plan_id
         elif isinstance(msg, Fragment):
             whole = self._reassembler.add(msg, now_s)
             if isinstance(whole, (BadFrame, RoverHeartbeat)):
@@ -574,17 +373,12 @@ class HostEndpoint:
                 self._dispatch(whole, now_s, events)
         elif isinstance(msg, Unsupported):
             events.append(PeerUnsupported(msg.msg_type, msg.version, msg.seq, now_s))
-            owner = self._out.seq_owner.get(msg.seq)
-            if owner is not None and owner in self._requests:
-                self._fail_request(self._requests[owner], Reason.UNSUPPORTED, now_s, events)
-            elif owner is not None and self._upload and self._upload.transfer_id == owner:
-                self._fail_upload(Reason.UNSUPPORTED, "the rover does not support uploads",
-                                  now_s, events)
+            self._work.on_unsupported(msg.seq, now_s, events)
 
     def _on_heartbeat(self, hb: RoverHeartbeat, now_s: float, events: list[HostEvent]) -> None:
         self._heartbeat = hb
         self._last_heartbeat_s = now_s
-        self._rover_time_ref_ms = hb.uptime_ms
+        self._work.time_ref_ms = hb.uptime_ms
         self._rover_state, self._rover_plan_id = hb.state, hb.plan_id
         nxt = self._out.next_seq
         if nxt is None or hb.auth_hwm >= nxt:
@@ -594,91 +388,3 @@ class HostEndpoint:
             self._out.next_seq = min(hb.auth_hwm + self._counter_offset, SEQ_MAX + 1)
         events.append(HeartbeatReceived(hb, now_s))
 
-    def _on_ack(self, ack: CommandAck, now_s: float, events: list[HostEvent]) -> None:
-        req = self._requests.get(ack.request_id)
-        if req is None or ack.request_type is not _KIND_TYPE[req.kind] or (
-                ack.command is not req.command):
-            return  # an answer we already have, or to another request under this id
-        if (not ack.accepted and ack.reason is Reason.STALE_REQUEST
-                and now_s - req.first_sent_s < self.config.request_timeout_s):
-            # The rover does not cache this refusal: it answers one copy, and a later copy
-            # with a fresher time reference may yet be accepted (and its ack may be on its
-            # way). So it is final only when the request's time is up; resend at once when
-            # a newer heartbeat has freshened the reference since the last copy.
-            req.refusal = ack
-            if self._rover_time_ref_ms != req.sent_ref_ms:
-                req.attempts += 1
-                req.last_sent_s = now_s
-                self._retries += 1
-                self._send_request(req)
-            return
-        self._finish_request(req, ack, now_s, events)
-
-    def _finish_request(self, req: _Request, ack: CommandAck, now_s: float,
-                        events: list[HostEvent]) -> None:
-        del self._requests[req.request_id]
-        self._out.discard(req.request_id)
-        rtt = now_s - req.first_sent_s if req.attempts == 1 else None
-        if rtt is not None:
-            self._rtt_sample(rtt)
-        if req.kind == "command":
-            assert req.command is not None
-            events.append(CommandAcked(req.request_id, req.command, ack.accepted, ack.reason,
-                                       ack.text, rtt, now_s))
-        else:
-            events.append(ParamAcked(req.request_id, req.name, req.value, ack.accepted,
-                                     ack.reason, ack.text, now_s))
-
-    def _on_param_value(self, pv: ParamValue, now_s: float, events: list[HostEvent]) -> None:
-        if pv.request_id:
-            req = self._requests.get(pv.request_id)
-            if req is None or req.kind != "get_param":
-                return
-            del self._requests[pv.request_id]
-            self._out.discard(pv.request_id)
-            if req.attempts == 1:
-                self._rtt_sample(now_s - req.first_sent_s)
-        events.append(ParamValueReceived(pv.request_id, pv.name, pv.value, now_s))
-
-    def _on_upload_ack(self, ack: UploadAck, now_s: float, events: list[HostEvent]) -> None:
-        u = self._upload
-        if u is None or ack.transfer_id != u.transfer_id:
-            return
-        if ack.stage is UploadStage.BEGIN and u.phase == "begin":
-            if u.attempts == 1:
-                self._rtt_sample(now_s - u.phase_started_s)
-            u.phase = "chunks"
-            u.phase_started_s = now_s
-            self._fill_window(u, now_s)
-        elif ack.stage is UploadStage.CHUNK and u.phase == "chunks":
-            if ack.index >= len(u.chunks) or ack.index in u.acked:
-                return
-            u.acked.add(ack.index)
-            tr = u.in_flight.pop(ack.index, None)
-            if tr is not None and tr.attempts == 1:
-                self._rtt_sample(now_s - tr.first_sent_s)
-            events.append(UploadProgress(u.transfer_id, u.plan_id, len(u.acked), len(u.chunks),
-                                         now_s))
-            if len(u.acked) == len(u.chunks):
-                u.phase = "commit"
-                u.phase_started_s = u.last_sent_s = now_s
-                self._send_commit(u)
-            else:
-                self._fill_window(u, now_s)
-        # UploadAck(COMMIT): the rover verified the bytes and the application is deciding;
-        # keep asking (commit retries) until the verdict arrives.
-
-    def _on_upload_result(self, res: UploadResult, now_s: float,
-                          events: list[HostEvent]) -> None:
-        u = self._upload
-        if u is None or res.transfer_id != u.transfer_id:
-            return
-        self._upload = None
-        self._out.discard(u.transfer_id)
-        if res.accepted and res.plan_id == u.plan_id:
-            self._rover_plan_id = u.plan_id
-            events.append(UploadSucceeded(u.transfer_id, u.plan_id, res.text, now_s))
-        else:
-            reason = res.reason if not res.accepted else Reason.UNKNOWN
-            events.append(UploadFailed(u.transfer_id, u.plan_id, reason, res.text,
-                                       outcome_known=True, now_s=now_s))

@@ -1,8 +1,9 @@
 """Byte-level building blocks of the host link (internal to ``hostlink*``).
 
 Frame-size constants, field limits, the CRC, and the payload ``Writer``/``Reader`` that
-every message in ``hostlink_messages`` and ``hostlink_telemetry`` is written with. The
-split exists only to keep modules small; import the public names from ``hostlink``.
+every message in ``hostlink_messages``, ``hostlink_telemetry`` and ``hostlink_ranges`` is
+written with. The split exists only to keep modules small; import the public names from
+``hostlink``.
 Section numbers (``§4.3``) refer to docs/link-protocol.md.
 """
 

@@ -14,6 +14,14 @@ emergency stop never raises: ``estop`` latches the wish and the session keeps se
 (a new request each time the endpoint gives up) until the rover acknowledges it or its
 telemetry shows ESTOPPED, including when the rover is only heard later.
 
+The session owns the endpoint, the port's state, the e-stop latch, the event log and the
+dispatch of endpoint events; the parts that need none of that sit beside it, each in its
+own module: ``session_requests`` (what became of each command, parameter write and the
+upload), ``session_history`` (the bounded track, fixes and per-anchor records),
+``session_auth`` (refused frames both ways, logged sparingly) and ``session_view`` (the
+pure translation of all that into the view's link panel, telemetry and alarms).
+``HistoryLimits`` is re-exported here.
+
 Nothing the operator typed lives here (the Mission screen owns its buffer), so a link drop
 or a reconnect loses nothing the operator cannot see again in the rover's telemetry.
 """
@@ -22,34 +30,26 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 from importlib.metadata import version
 
 from rover_tui.errors import RoverError
+from rover_tui.host.session_auth import AuthWatch
+from rover_tui.host.session_history import HistoryLimits, TrackHistory
+from rover_tui.host.session_requests import RequestBook
+from rover_tui.host.session_view import alarms, link_view, telemetry_view
 from rover_tui.host.view import (
-    Alarm,
-    AlarmKind,
-    AnchorRow,
     CommandResult,
-    CommandStatus,
     EstopStatus,
     EventRow,
     EventSource,
-    LinkView,
     RoverView,
-    TelemetryView,
-    UploadPhase,
     UploadView,
-    reason_text,
 )
 from rover_tui.link.hostlink import (
     DEFAULT_CHUNK_BYTES,
-    AnchorRange,
     LogLevel,
-    Reason,
     RoverHeartbeat,
     Telemetry,
-    TelemetryFlags,
     plan_id_of,
 )
 from rover_tui.link.hostlink_session import (
@@ -74,7 +74,6 @@ from rover_tui.link.hostlink_session import (
     UploadSucceeded,
 )
 from rover_tui.link.hostlink_wire import PROTOCOL_MAJOR
-from rover_tui.link.rcm import describe_range_status
 from rover_tui.link.transport import LinkState
 from rover_tui.link.xbee import RadioAdapter, RadioPayload, TxReport, make_radio_adapter
 from rover_tui.nav.mission import Mission, Plan, encode_plan, plan_path
@@ -83,38 +82,11 @@ from rover_tui.nav.types import OperatorCommand, Pose2D, RunState
 __all__ = ["SOFTWARE_VERSION", "ActionRefused", "HistoryLimits", "HostSession"]
 
 SOFTWARE_VERSION = f"tui-{version('rover_tui')}"
-_AUTH_LOG_EVERY_S = 10.0  # refused frames: log the first, then a count this often
-_ROVER_AUTH_ALARM_S = 30.0  # show "the rover refused frames" this long after it grew
 
 
 class ActionRefused(RoverError):
     """An operator action the session will not send now; the message says why and what to
     do instead."""
-
-
-@dataclass(frozen=True, slots=True)
-class HistoryLimits:
-    """Bounds on what the session remembers (the view is rebuilt from these at 10 Hz)."""
-
-    track_points: int = 3000
-    """Estimated positions kept for the trajectory plot."""
-    track_min_step_m: float = 0.005
-    """A new track point only when the estimate moved this far (a standing rover does not
-    fill the history with noise, and 3000 points cover 15 m of driving)."""
-    fixes: int = 3000
-    """Raw multilateration fixes kept."""
-    events: int = 500
-    """Event-log rows kept (rover log lines, operator actions, link changes)."""
-    anchor_rate_window_s: float = 5.0
-    """An anchor's update rate is measured over its reports in this window."""
-
-
-@dataclass(slots=True)
-class _Anchor:
-    entry: AnchorRange
-    heard_s: float
-    arrivals: deque[float]
-    reports: int = 1
 
 
 class HostSession:
@@ -151,27 +123,13 @@ class HostSession:
         self._heartbeat: RoverHeartbeat | None = None
         self._telemetry: Telemetry | None = None
         self._telemetry_s = 0.0
-        lim = self._limits
-        self._track: deque[tuple[float, float]] = deque(maxlen=lim.track_points)
-        self._fixes: deque[tuple[float, float]] = deque(maxlen=lim.fixes)
-        self._last_fix: tuple[int, int, int] | None = None
-        self._anchors: dict[int, _Anchor] = {}
-        self._events: deque[EventRow] = deque(maxlen=lim.events)
-        self._upload = UploadView()
-        self._upload_name = ""
-        self._uploaded_plan_id: int | None = None
-        self._sent_plan: Plan | None = None  # the plan of the upload in flight
-        self._plan: Plan | None = None  # the plan of the accepted upload, for drawing
-        self._requests: dict[int, str] = {}
-        self._last_command: CommandResult | None = None
+        self._history = TrackHistory(self._limits)
+        self._events: deque[EventRow] = deque(maxlen=self._limits.events)
+        self._book = RequestBook(self._log)  # commands, parameters and the upload
         self._estop = EstopStatus.NONE
         self._estop_request: int | None = None
         self._radio_tx_failures = 0
-        self._auth_logged: tuple[float, int] | None = None
-        self._auth_rejected = 0  # refused rover frames, not counting unknown_boot
-        self._rover_auth_base: int | None = None
-        self._rover_auth_seen = 0
-        self._rover_auth_grew_s: float | None = None
+        self._auth = AuthWatch(self._log)
         self._fault_text = ""
 
     # --- Read-only state -------------------------------------------------------------
@@ -198,7 +156,7 @@ class HostSession:
 
     @property
     def uploaded_plan_id(self) -> int | None:
-        return self._uploaded_plan_id
+        return self._book.uploaded_plan_id
 
     @property
     def telemetry(self) -> Telemetry | None:
@@ -206,11 +164,11 @@ class HostSession:
 
     @property
     def upload_view(self) -> UploadView:
-        return self._upload
+        return self._book.upload
 
     @property
     def last_command(self) -> CommandResult | None:
-        return self._last_command
+        return self._book.last_command
 
     def set_url(self, url: str) -> None:
         """Where the link goes (known late for a simulated rover), for the link panel."""
@@ -283,10 +241,8 @@ class HostSession:
         data = encode_plan(mission)
         self._ep.upload(data, now_s)
         pid = plan_id_of(data)
-        self._upload_name = mission.name
-        self._sent_plan = self._display_plan(mission)
         chunks = -(-len(data) // DEFAULT_CHUNK_BYTES)
-        self._upload = UploadView(UploadPhase.UPLOADING, pid, mission.name, 0, chunks)
+        self._book.upload_started(pid, mission.name, chunks, self._display_plan(mission))
         self._log(now_s, EventSource.OPERATOR, LogLevel.INFO, "UPLOAD",
                   f"upload '{mission.name}' plan 0x{pid:08X} ({len(data)} B)")
         return pid
@@ -306,7 +262,7 @@ class HostSession:
         """START the plan this session uploaded (or ``plan_id``, a plan the operator sees
         loaded in telemetry)."""
         self._check_can_send("start")
-        pid = plan_id if plan_id is not None else self._uploaded_plan_id
+        pid = plan_id if plan_id is not None else self._book.uploaded_plan_id
         if pid is None:
             raise ActionRefused("start: upload a mission first (the rover runs only the plan "
                                 "you name)")
@@ -359,7 +315,7 @@ class HostSession:
             self.upload(mission, now_s)
         elif action == "start":
             plan = self._state()[1]
-            self.start(now_s, None if self._uploaded_plan_id is not None else plan)
+            self.start(now_s, None if self._book.uploaded_plan_id is not None else plan)
         elif action in ("pause", "resume", "abort", "reset", "estop"):
             getattr(self, action)(now_s)
         else:
@@ -380,9 +336,7 @@ class HostSession:
         return rid
 
     def _pending(self, rid: int, name: str, now_s: float) -> None:
-        self._requests[rid] = name
-        self._last_command = CommandResult(rid, name, CommandStatus.PENDING, "waiting for the "
-                                           "rover", True, now_s)
+        self._book.pending(rid, name, now_s)
         self._revision += 1
 
     def _send_estop(self, now_s: float) -> None:
@@ -406,7 +360,7 @@ class HostSession:
                 self._on_telemetry(ev.telemetry, now_s)
             elif isinstance(ev, RangesReceived):
                 for entry in ev.batch.ranges:
-                    self._on_range(entry, now_s)
+                    self._history.add_range(entry, now_s)
             elif isinstance(ev, HeartbeatReceived):
                 self._on_heartbeat(ev.heartbeat, now_s)
             elif isinstance(ev, EventReceived):
@@ -419,23 +373,15 @@ class HostSession:
             elif isinstance(ev, CommandFailed):
                 self._on_failed(ev, now_s)
             elif isinstance(ev, (ParamAcked, ParamValueReceived)):
-                self._on_param(ev, now_s)
+                self._book.on_param(ev, now_s)
             elif isinstance(ev, UploadProgress):
-                self._upload = UploadView(UploadPhase.UPLOADING, ev.plan_id, self._upload_name,
-                                          ev.chunks_acked, ev.chunk_count)
+                self._book.on_upload_progress(ev)
             elif isinstance(ev, UploadSucceeded):
-                self._uploaded_plan_id = ev.plan_id
-                self._plan = self._sent_plan
-                self._upload = UploadView(UploadPhase.ACCEPTED, ev.plan_id, self._upload_name,
-                                          self._upload.chunk_count, self._upload.chunk_count,
-                                          ev.text)
-                self._log(now_s, EventSource.LINK, LogLevel.INFO, "UPLOAD.OK",
-                          f"rover accepted plan 0x{ev.plan_id:08X}" + (
-                              f": {ev.text}" if ev.text else ""))
+                self._book.on_upload_succeeded(ev, now_s)
             elif isinstance(ev, UploadFailed):
-                self._on_upload_failed(ev, now_s)
+                self._book.on_upload_failed(ev, now_s)
             elif isinstance(ev, AuthRejected):
-                self._on_auth_rejected(ev, now_s)
+                self._auth.on_rejected(ev, now_s)
             elif isinstance(ev, LinkLost):
                 self._log(now_s, EventSource.LINK, LogLevel.ERROR, "LINK.LOST",
                           f"link lost: no rover frame for {self._ep.config.link_timeout_s:g} s")
@@ -450,35 +396,11 @@ class HostSession:
     def _on_telemetry(self, t: Telemetry, now_s: float) -> None:
         self._telemetry = t
         self._telemetry_s = now_s
-        if t.flags & TelemetryFlags.POSITION_VALID:
-            p = (t.x_mm / 1000.0, t.y_mm / 1000.0)
-            prev = self._track[-1] if self._track else None
-            if prev is None or math.hypot(p[0] - prev[0], p[1] - prev[1]) >= (
-                    self._limits.track_min_step_m):
-                self._track.append(p)
-        fix = t.fix
-        if fix is not None:
-            key = (fix.x_mm, fix.y_mm, fix.age_ms)
-            last = self._last_fix
-            if last is None or (fix.x_mm, fix.y_mm) != last[:2] or fix.age_ms < last[2]:
-                self._fixes.append((fix.x_mm / 1000.0, fix.y_mm / 1000.0))
-            self._last_fix = key
+        self._history.add_telemetry(t)
         if self._estop is EstopStatus.REQUESTED and t.state is RunState.ESTOPPED:
             self._estop = EstopStatus.ACKED
         elif self._estop is EstopStatus.ACKED and t.state is not RunState.ESTOPPED:
             self._estop = EstopStatus.NONE  # reset on the rover (by us or another host)
-
-    def _on_range(self, entry: AnchorRange, now_s: float) -> None:
-        a = self._anchors.get(entry.anchor_id)
-        if a is None:
-            self._anchors[entry.anchor_id] = _Anchor(entry, now_s, deque([now_s], maxlen=64))
-            return
-        a.entry, a.heard_s = entry, now_s
-        a.reports += 1
-        a.arrivals.append(now_s)
-        window = self._limits.anchor_rate_window_s
-        while len(a.arrivals) > 2 and now_s - a.arrivals[0] > window:
-            a.arrivals.popleft()
 
     def _on_heartbeat(self, hb: RoverHeartbeat, now_s: float) -> None:
         first = self._heartbeat is None
@@ -491,26 +413,12 @@ class HostSession:
                 self._log(now_s, EventSource.LINK, LogLevel.ERROR, "PROTOCOL",
                           f"the rover speaks protocol {hb.protocol_major}, this TUI "
                           f"{PROTOCOL_MAJOR}")
-        if self._rover_auth_base is None:
-            self._rover_auth_base = self._rover_auth_seen = hb.auth_failures
-        elif hb.auth_failures > self._rover_auth_seen:
-            self._log(now_s, EventSource.LINK, LogLevel.WARNING, "AUTH.ROVER",
-                      f"the rover refused {hb.auth_failures - self._rover_auth_seen} "
-                      "host-direction frame(s): bad tag or replayed counter")
-            self._rover_auth_seen = hb.auth_failures
-            self._rover_auth_grew_s = now_s
+        self._auth.on_rover_count(hb.auth_failures, now_s)
         if self._estop is EstopStatus.REQUESTED and hb.state is RunState.ESTOPPED:
             self._estop = EstopStatus.ACKED
 
     def _on_ack(self, ev: CommandAcked, now_s: float) -> None:
-        name = self._requests.pop(ev.request_id, ev.command.name)
-        if ev.accepted:
-            status, text, level = CommandStatus.ACCEPTED, "accepted", LogLevel.INFO
-        else:
-            status, text = CommandStatus.REFUSED, "refused: " + reason_text(ev.reason, ev.text)
-            level = LogLevel.WARNING
-        self._last_command = CommandResult(ev.request_id, name, status, text, True, now_s)
-        self._log(now_s, EventSource.LINK, level, f"{name}.ACK", f"{name} {text}")
+        self._book.on_ack(ev, now_s)
         if ev.command is OperatorCommand.ESTOP and ev.request_id == self._estop_request:
             self._estop_request = None
             if ev.accepted:
@@ -520,59 +428,9 @@ class HostSession:
             self._estop = EstopStatus.NONE
 
     def _on_failed(self, ev: CommandFailed, now_s: float) -> None:
-        name = self._requests.pop(ev.request_id,
-                                  ev.command.name if ev.command is not None else ev.kind)
-        known = ev.outcome_known
-        text = f"no answer ({ev.reason.name})" + (
-            "" if known else ": it may or may not have happened - check the telemetry")
-        self._last_command = CommandResult(ev.request_id, name, CommandStatus.FAILED, text,
-                                           known, now_s)
-        self._log(now_s, EventSource.LINK, LogLevel.WARNING, f"{name}.FAIL", f"{name} {text}")
+        self._book.on_failed(ev, now_s)
         if ev.request_id == self._estop_request:
             self._estop_request = None  # poll() sends a fresh ESTOP request
-
-    def _on_param(self, ev: ParamAcked | ParamValueReceived, now_s: float) -> None:
-        name = self._requests.pop(ev.request_id, ev.name)
-        if isinstance(ev, ParamValueReceived):
-            status, text = CommandStatus.ACCEPTED, f"= {ev.value:g}"
-        elif ev.accepted:
-            status, text = CommandStatus.ACCEPTED, "accepted"
-        else:
-            status, text = CommandStatus.REFUSED, "refused: " + reason_text(ev.reason, ev.text)
-        self._last_command = CommandResult(ev.request_id, name, status, text, True, now_s)
-        self._log(now_s, EventSource.LINK, LogLevel.INFO, "PARAM", f"{name} {text}")
-
-    def _on_upload_failed(self, ev: UploadFailed, now_s: float) -> None:
-        refused = not ev.reason.is_local and ev.reason is not Reason.UNSUPPORTED
-        phase = UploadPhase.REFUSED if refused else UploadPhase.FAILED
-        text = reason_text(ev.reason, ev.text)
-        if not ev.outcome_known:
-            text += " - outcome unknown: check the plan id in telemetry"
-        self._upload = UploadView(phase, ev.plan_id, self._upload_name,
-                                  self._upload.chunks_acked, self._upload.chunk_count, text,
-                                  ev.outcome_known)
-        word = "refused" if refused else "failed"
-        self._log(now_s, EventSource.LINK, LogLevel.ERROR, "UPLOAD.FAIL",
-                  f"upload of plan 0x{ev.plan_id:08X} {word}: {text}")
-
-    def _on_auth_rejected(self, ev: AuthRejected, now_s: float) -> None:
-        """Log the first refused frame, then a count every ``_AUTH_LOG_EVERY_S`` (a wrong
-        key refuses every frame: one row each would bury the log)."""
-        if ev.reason == "unknown_boot":
-            return  # rover frames that arrived before its first heartbeat: normal at connect
-        self._auth_rejected += 1
-        if self._auth_logged is None:
-            self._auth_logged = (now_s, 0)
-            self._log(now_s, EventSource.LINK, LogLevel.WARNING, "AUTH",
-                      f"refused a rover frame ({ev.reason}): wrong key, tampering or replay")
-            return
-        t0, count = self._auth_logged
-        count += 1
-        if now_s - t0 >= _AUTH_LOG_EVERY_S:
-            self._log(now_s, EventSource.LINK, LogLevel.WARNING, "AUTH",
-                      f"refused {count} more rover frame(s) (last: {ev.reason})")
-            t0, count = now_s, 0
-        self._auth_logged = (t0, count)
 
     def _on_rebooted(self, now_s: float) -> None:
         self._log(now_s, EventSource.LINK, LogLevel.WARNING, "ROVER.REBOOT",
@@ -580,11 +438,9 @@ class HostSession:
         if self._estop is EstopStatus.ACKED:
             self._estop = EstopStatus.NONE
         self._estop_request = None
-        self._rover_auth_base = None
-        self._anchors.clear()
-        if self._upload.phase is UploadPhase.UPLOADING:
-            self._upload = UploadView(UploadPhase.FAILED, self._upload.plan_id,
-                                      self._upload_name, reason="ROVER_REBOOTED")
+        self._auth.rover_rebooted()
+        self._history.clear_anchors()
+        self._book.rover_rebooted()
 
     # --- The view --------------------------------------------------------------------------
 
@@ -598,152 +454,29 @@ class HostSession:
     def view(self, now_s: float) -> RoverView:
         """A frozen snapshot of everything the screens show, at ``now_s``."""
         state, plan = self._state()
-        link = self._link_view(now_s)
+        link = link_view(self._ep, now_s, heartbeat=self._heartbeat, transport=self._transport,
+                         transport_detail=self._transport_detail,
+                         auth_failures=self._auth.rejected,
+                         radio_tx_failures=self._radio_tx_failures, url=self._url)
         return RoverView(
             now_s=now_s,
             revision=self._revision,
             link=link,
             state=state,
             plan_id=plan,
-            telemetry=self._telemetry_view(now_s),
-            anchors=tuple(self._anchor_row(a, now_s)
-                          for _, a in sorted(self._anchors.items())),
-            track_m=tuple(self._track),
-            fixes_m=tuple(self._fixes),
+            telemetry=telemetry_view(self._telemetry, now_s - self._telemetry_s),
+            anchors=self._history.anchor_rows(now_s),
+            track_m=self._history.track_m,
+            fixes_m=self._history.fixes_m,
             events=tuple(self._events),
-            upload=self._upload,
-            uploaded_plan_id=self._uploaded_plan_id,
-            plan=self._plan,
-            last_command=self._last_command,
+            upload=self._book.upload,
+            uploaded_plan_id=self._book.uploaded_plan_id,
+            plan=self._book.plan,
+            last_command=self._book.last_command,
             estop=self._estop,
-            alarms=self._alarms(link, state, now_s),
+            alarms=alarms(link, state, now_s, link_timeout_s=self._ep.config.link_timeout_s,
+                          transport_open_s=self._transport_open_s, estop=self._estop,
+                          fault_text=self._fault_text,
+                          rover_refused=self._auth.rover_refused_recently(now_s)),
             read_only=self._read_only,
         )
-
-    def _link_view(self, now_s: float) -> LinkView:
-        st = self._ep.stats(now_s)
-        hb = self._heartbeat
-        proto = (hb.protocol_major, hb.protocol_minor) if hb is not None else None
-        return LinkView(
-            transport=self._transport,
-            transport_detail=self._transport_detail,
-            ready=self._ep.ready,
-            link_ok=self._ep.link_ok(now_s),
-            heartbeat_age_s=st.heartbeat_age_s,
-            loss_ratio=st.loss_ratio,
-            frames_received=st.frames_received,
-            frames_lost=st.frames_lost,
-            frames_sent=st.frames_sent,
-            retries=st.retries,
-            rtt_s=st.rtt_smoothed_s,
-            crc_errors=st.crc_errors,
-            bad_frames=st.bad_frames,
-            auth_failures=self._auth_rejected,
-            rover_auth_failures=st.rover_auth_failures,
-            radio_tx_failures=self._radio_tx_failures,
-            rover_id=hb.rover_id if hb is not None else None,
-            rover_software=hb.software_version if hb is not None else "",
-            rover_protocol=proto,
-            protocol_mismatch=proto is not None and proto[0] != PROTOCOL_MAJOR,
-            boot_id=self._ep.boot_id,
-            url=self._url,
-        )
-
-    def _telemetry_view(self, now_s: float) -> TelemetryView | None:
-        t = self._telemetry
-        if t is None:
-            return None
-        c = t.cov
-        fix = t.fix
-        return TelemetryView(
-            age_s=now_s - self._telemetry_s,
-            rover_time_ms=t.rover_time_ms,
-            state=t.state,
-            plan_id=t.plan_id,
-            step_index=t.step_index,
-            step_count=t.step_count,
-            x_m=t.x_mm / 1000.0,
-            y_m=t.y_mm / 1000.0,
-            vx_m_s=t.vx_mm_s / 1000.0,
-            vy_m_s=t.vy_mm_s / 1000.0,
-            std_x_m=c.std_x_mm / 1000.0,
-            std_y_m=c.std_y_mm / 1000.0,
-            std_vx_m_s=c.std_vx_mm_s / 1000.0,
-            std_vy_m_s=c.std_vy_mm_s / 1000.0,
-            heading_deg=t.heading_deg,
-            heading_std_deg=t.heading_std_deg,
-            imu_yaw_deg=t.imu_yaw_deg,
-            yaw_offset_deg=t.yaw_offset_deg,
-            left_pwm_pct=t.left_pwm_pct,
-            right_pwm_pct=t.right_pwm_pct,
-            flags=t.flags,
-            fix_x_m=fix.x_mm / 1000.0 if fix is not None else None,
-            fix_y_m=fix.y_mm / 1000.0 if fix is not None else None,
-            fix_age_ms=fix.age_ms if fix is not None else None,
-        )
-
-    @staticmethod
-    def _anchor_row(a: _Anchor, now_s: float) -> AnchorRow:
-        e = a.entry
-        arr = a.arrivals
-        span = arr[-1] - arr[0] if len(arr) > 1 else 0.0
-        rate = (len(arr) - 1) / span if span > 0 else None
-        return AnchorRow(
-            anchor_id=e.anchor_id,
-            prm_mm=e.prm_mm, cre_mm=e.cre_mm, fre_mm=e.fre_mm,
-            prm_err_mm=e.prm_err_mm, cre_err_mm=e.cre_err_mm, fre_err_mm=e.fre_err_mm,
-            measurement_type=e.measurement_type,
-            range_status=e.range_status,
-            status_text=describe_range_status(e.range_status),
-            requester_led=e.requester_led_flags,
-            responder_led=e.responder_led_flags,
-            predicted_mm=e.predicted_mm,
-            innovation_mm=e.innovation_mm,
-            verdict=e.verdict,
-            rate_hz=rate,
-            age_s=now_s - a.heard_s + e.age_ms / 1000.0,
-            reports=a.reports,
-        )
-
-    def _alarms(self, link: LinkView, state: RunState | None, now_s: float,
-                ) -> tuple[Alarm, ...]:
-        alarms: list[Alarm] = []
-        timeout = self._ep.config.link_timeout_s
-        if link.transport is LinkState.LOST:
-            alarms.append(Alarm(AlarmKind.LINK_LOST, "LINK LOST",
-                                f"port lost: {link.transport_detail}"))
-        elif link.transport is LinkState.CLOSED:
-            alarms.append(Alarm(AlarmKind.LINK_LOST, "LINK CLOSED", "the port is closed"))
-        elif link.ready and not link.link_ok:
-            age = link.heartbeat_age_s
-            since = f"{age:.1f} s" if age is not None else "a while"
-            alarms.append(Alarm(AlarmKind.LINK_LOST, "LINK LOST",
-                                f"no rover frame for {since} (timeout {timeout:g} s)"))
-        elif (not link.ready and self._transport_open_s is not None
-              and now_s - self._transport_open_s > timeout):
-            alarms.append(Alarm(AlarmKind.LINK_LOST, "NO ROVER",
-                                f"port open for {now_s - self._transport_open_s:.0f} s, no "
-                                "verified rover heartbeat"))
-        if self._estop is EstopStatus.REQUESTED:
-            where = "retrying" if link.ready else "no rover heard: sent as soon as it is"
-            alarms.append(Alarm(AlarmKind.ESTOP, "E-STOP SENT",
-                                f"not yet acknowledged by the rover ({where})"))
-        elif state is RunState.ESTOPPED:
-            alarms.append(Alarm(AlarmKind.ESTOP, "E-STOPPED",
-                                "latched on the rover: RESET when it is safe"))
-        if state is RunState.FAULT:
-            alarms.append(Alarm(AlarmKind.FAULT, "ROVER FAULT",
-                                self._fault_text or "safe stop after a fault; see the events"))
-        if link.auth_failures and not link.ready:
-            alarms.append(Alarm(AlarmKind.AUTH, "AUTHENTICATION FAILING",
-                                f"{link.auth_failures} rover frame(s) refused: wrong key file?"))
-        elif (self._rover_auth_grew_s is not None
-              and now_s - self._rover_auth_grew_s <= _ROVER_AUTH_ALARM_S):
-            n = self._rover_auth_seen - (self._rover_auth_base or 0)
-            alarms.append(Alarm(AlarmKind.AUTH, "ROVER REFUSED FRAMES",
-                                f"{n} host-direction frame(s) failed authentication on the "
-                                "rover: tampering, a replay or another host"))
-        if link.protocol_mismatch and link.rover_protocol is not None:
-            alarms.append(Alarm(AlarmKind.PROTOCOL, "PROTOCOL MISMATCH",
-                                f"rover protocol {link.rover_protocol[0]}, TUI {PROTOCOL_MAJOR}"))
-        return tuple(alarms)

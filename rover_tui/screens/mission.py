@@ -21,12 +21,15 @@ line). Structured edits (add, edit, delete, move a step) are checked by
 ``widgets.step_form`` before they are applied, then rewrite the YAML with
 ``dump_mission`` as one undoable edit. The screen never touches the link: an upload is a
 message, its progress comes back through :meth:`MissionScreen.show_upload_status`.
+
+Open, save, save as and the draft's autosave and restore are in ``screens.mission_files``
+(mixed in); what the screen decides about the text (validity, the plan drawn, the status
+verdict, an outdated upload) is UI-free in ``host.mission_check``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 from typing import ClassVar
 
@@ -38,22 +41,18 @@ from textual.message import Message
 from textual.timer import Timer
 from textual.widgets import Static, Tab, Tabs
 
-from rover_tui.errors import ConfigError, Issue, MissionError
-from rover_tui.host.drafts import Draft, DraftStore, MissionFileError, YamlFolder
-from rover_tui.nav.mission import (
-    Forward,
-    Mission,
-    Plan,
-    Step,
-    dump_mission,
-    parse_mission,
-    plan_id,
-    plan_path,
-    validate,
+from rover_tui.errors import Issue
+from rover_tui.host.drafts import DraftStore, MissionFileError, YamlFolder
+from rover_tui.host.mission_check import (
+    check_mission_text,
+    new_mission_text,
+    plan_differs,
+    plan_for,
+    verdict_text,
 )
+from rover_tui.nav.mission import Mission, Plan, Step, dump_mission
 from rover_tui.nav.site import Site
-from rover_tui.nav.types import Pose2D
-from rover_tui.widgets.file_dialogs import ConfirmDialog, OpenFileDialog, SaveAsDialog, SaveTarget
+from rover_tui.screens.mission_files import MissionFileActions
 from rover_tui.widgets.footer import EstopFirst, OperatorFooter
 from rover_tui.widgets.formatting import step_kind
 from rover_tui.widgets.issues_panel import IssuesPanel
@@ -79,15 +78,9 @@ XWIDE_COLS = 140
 """From this width the plot gets the larger share."""
 
 _PANES = ("steps", "yaml", "plot")
-_ORIGIN = Pose2D(0.0, 0.0, 0.0)
 
 
-def new_mission_text() -> str:
-    """The editor's text for a new mission: one step, from the site origin facing +x."""
-    return dump_mission(Mission("new-mission", _ORIGIN, (Forward(1.0),), "A new mission."))
-
-
-class MissionScreen(EstopFirst[None]):
+class MissionScreen(MissionFileActions, EstopFirst[None]):
     """Plan, check, save and upload a mission (see the module docstring)."""
 
     CSS_PATH = "mission.tcss"
@@ -283,23 +276,6 @@ class MissionScreen(EstopFirst[None]):
         self._editor.replace_all(text)
         self._revalidate()
 
-    def open_path(self, path: Path) -> bool:
-        """Load a mission file into the editor (its edit history starts afresh)."""
-        try:
-            text = self._folder.read(path)
-        except MissionFileError as exc:
-            self.notify(str(exc), title="Cannot open the mission", severity="error")
-            return False
-        self._path = Path(path)
-        self._clean_text = text
-        if not self.is_mounted:
-            self._initial_text = text
-            return True
-        self._editor.load_text(text)
-        self._revalidate(force=True)
-        self._editor.border_title = self._editor_title()
-        return True
-
     def revalidate(self) -> None:
         """Validate the editor's text now instead of after the typing pause."""
         if self.is_mounted:
@@ -322,30 +298,15 @@ class MissionScreen(EstopFirst[None]):
         if text == self._validated_text and not force:
             return
         self._validated_text = text
-        filename = self._filename()
-        issues = validate(text, filename, self._site)
-        current: Mission | None = None
-        if not issues:
-            try:
-                current = parse_mission(text, filename, self._site)
-            except MissionError as exc:
-                issues = exc.issues
-        self._issues = tuple(issues)
+        self._issues, current = check_mission_text(text, self._filename(), self._site)
         self._current = current
         if current is not None:
             self._mission = current
-            self._plan = self._plan_for(current)
+            self._plan = plan_for(current)
         self._render_state(select)
         if self._posted is None or self._posted[0] != current:
             self._posted = (current,)
             self.post_message(self.MissionChanged(current))
-
-    @staticmethod
-    def _plan_for(mission: Mission) -> Plan | None:
-        try:
-            return plan_path(mission, mission.start if mission.start is not None else _ORIGIN)
-        except ConfigError:
-            return None
 
     def _render_state(self, select: int | None = None) -> None:
         steps = self.query_one("#steps", StepList)
@@ -370,27 +331,14 @@ class MissionScreen(EstopFirst[None]):
     def _show_status(self) -> None:
         status = self.query_one("#mission-status", Static)
         where = self._filename() + (" ● modified" if self.dirty else "")
-        if self._current is not None and self._plan is not None:
-            m = self._current
-            verdict = (
-                f"✔ valid: {m.name} · {len(m.steps)} steps · {self._plan.total_distance_m:.2f} m"
-            )
-        else:
-            n = len(self._issues)
-            verdict = f"✖ {n} issue{'s' if n != 1 else ''}: not uploadable"
+        verdict = verdict_text(self._current, self._plan, self._issues)
         status.update(f"{where}  │  {verdict}  │  site {self._site.name}")
         status.set_class(self._current is None, "-invalid")
 
     def _upload_outdated(self) -> bool:
         status = self._upload_status
-        if status.state is not UploadState.ACCEPTED:
-            return False
-        if self._current is None:
-            return True
-        try:
-            return plan_id(self._current) != status.plan_id
-        except ConfigError:
-            return True
+        return status.state is UploadState.ACCEPTED and plan_differs(status.plan_id,
+                                                                      self._current)
 
     # ------------------------------------------------------------------ editor events
     @on(YamlEditor.Changed, "#yaml")
@@ -403,62 +351,6 @@ class MissionScreen(EstopFirst[None]):
                 self._autosave_timer.stop()
             self._autosave_timer = self.set_timer(self._autosave_delay_s, self._autosave)
         self._editor.border_title = self._editor_title()
-
-    def _autosave(self) -> None:
-        self._autosave_timer = None
-        if self._drafts is None or not self._draft_decided:
-            return
-        text = self.yaml_text
-        try:
-            if text != self._clean_text:
-                self._drafts.save(text, self._path)
-                self._draft_written = True
-            elif self._draft_written:
-                self._drafts.clear()  # back to the saved text: nothing to restore
-                self._draft_written = False
-        except MissionFileError as exc:
-            self.notify(str(exc), title="Autosave failed", severity="error")
-
-    def _offer_draft(self) -> None:
-        if self._drafts is None:
-            return
-        draft = self._drafts.load_draft()
-        if draft is None or draft.text == self._editor.text or not draft.newer_than_source():
-            self._draft_decided = True
-            return
-        source = draft.source.name if draft.source is not None else "a new mission"
-        lines = draft.text.count("\n") + (0 if draft.text.endswith("\n") else 1)
-        self.app.push_screen(
-            ConfirmDialog(
-                "Restore the unsaved mission draft?",
-                f"The editor was not saved last time: an autosaved draft of {source} "
-                f"({lines} lines) is newer than the file. Restore it into the editor "
-                "(ctrl+z undoes), or discard it?",
-                yes_label="Restore",
-                no_label="Discard",
-            ),
-            partial(self._draft_answered, draft),
-        )
-
-    def _draft_answered(self, draft: Draft, restore: bool | None) -> None:
-        self._draft_decided = True
-        assert self._drafts is not None
-        if not restore:
-            try:
-                self._drafts.clear()
-            except MissionFileError as exc:
-                self.notify(str(exc), title="Cannot discard the draft", severity="error")
-            return
-        if draft.source != self._path:
-            self._path = draft.source
-            try:
-                self._clean_text = self._folder.read(draft.source) if draft.source else ""
-            except MissionFileError:
-                self._clean_text = ""  # the file is gone: everything is unsaved
-        self._draft_written = True
-        self._editor.replace_all(draft.text)
-        self._revalidate(force=True)
-        self.notify("Draft restored: save it to keep it.", title="Mission draft")
 
     # ------------------------------------------------------------------ issues
     @on(IssuesPanel.IssueSelected, "#issues")
@@ -592,84 +484,6 @@ class MissionScreen(EstopFirst[None]):
                 self.query_one("#steps").focus()
             elif pane == "yaml":
                 self._editor.focus()
-
-    # ------------------------------------------------------------------ files
-    def action_open(self) -> None:
-        def chosen(path: Path | None) -> None:
-            if path is not None:
-                self.open_path(path)
-
-        def open_dialog(go: bool | None = True) -> None:
-            if go:
-                self.app.push_screen(
-                    OpenFileDialog(
-                        self._folder.list(),
-                        title="Open mission",
-                        folder_label=f"{self._folder.folder.name}/",
-                    ),
-                    chosen,
-                )
-
-        if self.dirty:
-            self.app.push_screen(
-                ConfirmDialog(
-                    "Discard the unsaved changes?",
-                    f"{self._filename()} has changes that are not saved. Opening another "
-                    "mission replaces the editor's text.",
-                    yes_label="Discard",
-                    no_label="Keep editing",
-                ),
-                open_dialog,
-            )
-        else:
-            open_dialog()
-
-    def action_save(self) -> None:
-        if self._path is None:
-            self.action_save_as()
-            return
-        self._write(self._path, overwrite=True)
-
-    def action_save_as(self) -> None:
-        def chosen(target: SaveTarget | None) -> None:
-            if target is not None:
-                self._write(target.path, overwrite=target.overwrite)
-
-        initial = self._path.name if self._path is not None else "new-mission.yaml"
-        self.app.push_screen(
-            SaveAsDialog(
-                self._folder, initial_name=initial, folder_label=f"{self._folder.folder.name}/"
-            ),
-            chosen,
-        )
-
-    def _write(self, path: Path, *, overwrite: bool) -> None:
-        text = self._editor.text
-        try:
-            self._folder.write(path, text, overwrite=overwrite)
-        except MissionFileError as exc:
-            self.notify(str(exc), title="Not saved", severity="error")
-            return
-        renamed = path != self._path
-        self._path = path
-        self._clean_text = text
-        if self._drafts is not None:
-            try:
-                self._drafts.clear()
-                self._draft_written = False
-            except MissionFileError as exc:
-                self.notify(str(exc), title="Cannot remove the draft", severity="error")
-        self._revalidate(force=renamed)
-        self._editor.border_title = self._editor_title()
-        self._show_status()
-        if self._issues:
-            self.notify(
-                f"Saved {path.name} with {len(self._issues)} issue(s): fix them to upload.",
-                title="Saved",
-                severity="warning",
-            )
-        else:
-            self.notify(f"Saved {path.name}.", title="Saved")
 
     # ------------------------------------------------------------------ upload
     def action_upload(self) -> None:

@@ -37,9 +37,9 @@ async def test_replay_and_export_from_the_logs_screen(tmp_path: Path) -> None:
         assert live.view is not None and live.view.read_only
         await pilot.press("plus")
         assert app.player.speed == 2.0
-        await pilot.press("escape")
-        await pilot.pause()
-        assert app.player is None and live.replay is None
+        await pilot.press("escape")  # a message to the app, then a redraw: wait for both
+        await wait_until(pilot, lambda: app.player is None and live.replay is None,
+                         "back to live")
         app.replay(logs / "broken.jsonl")  # a damaged file: a notification, no replay
         await pilot.pause()
         assert app.player is None

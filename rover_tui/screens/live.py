@@ -57,6 +57,12 @@ PLOT_INTERVAL_S = 0.5
 """The trajectory plot is redrawn at most this often (2 Hz: a rover moves ~4 cm)."""
 TALL_ROWS = 32
 """From this height every panel has a border and the link panel its long form."""
+XTALL_ROWS = 44
+"""From this height the side panels show more detail (the speed, the frame counts) and the
+event log and range table get more rows."""
+XWIDE_COLS = 140
+"""From this width (and ``XTALL_ROWS``) the yaw gauge is drawn larger (the plot, bound by
+its height there, has columns to spare)."""
 _STARTABLE = (RunState.LOADED, RunState.COMPLETED, RunState.ABORTED)
 
 
@@ -73,8 +79,10 @@ class LiveScreen(EstopFirst[None]):
     """See the module docstring."""
 
     CSS_PATH = "live.tcss"
-    HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (WIDE_COLS, "-wide")]  # noqa: RUF012
-    VERTICAL_BREAKPOINTS = [(0, "-short"), (TALL_ROWS, "-tall")]  # noqa: RUF012
+    HORIZONTAL_BREAKPOINTS = [  # noqa: RUF012
+        (0, "-narrow"), (WIDE_COLS, "-wide"), (XWIDE_COLS, "-xwide")]
+    VERTICAL_BREAKPOINTS = [  # noqa: RUF012
+        (0, "-short"), (TALL_ROWS, "-tall"), (XTALL_ROWS, "-xtall")]
 
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("u", "upload", "Upload", id="live.upload",
@@ -180,9 +188,11 @@ class LiveScreen(EstopFirst[None]):
         self.query_one("#replay", ReplayBar).show(replay)
         narrow = self.size.width < WIDE_COLS
         short = self.size.height < TALL_ROWS
-        self.query_one("#state", StatePanel).show(view, heading=narrow)
-        self.query_one("#link", LinkHealth).show(view.link, compact=short)
-        self.query_one("#compass", Compass).show(view.telemetry)
+        detail = self.size.height >= XTALL_ROWS
+        self.query_one("#state", StatePanel).show(view, heading=narrow, detail=detail)
+        self.query_one("#link", LinkHealth).show(view.link, compact=short, detail=detail)
+        large = detail and self.size.width >= XWIDE_COLS
+        self.query_one("#compass", Compass).show(view.telemetry, large=large)
         self.query_one("#ranges", RangeTable).show(view.anchors)
         self.query_one("#events", EventLog).show(view.events)
         self._show_plot(view)

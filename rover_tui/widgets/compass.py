@@ -4,7 +4,8 @@ The gauge is a ring of dots with a needle from the centre towards the site-frame
 (counter-clockwise from +x, as the nav core and the MTi measure it), the axes labelled
 ``+x`` and ``+y``; below it the heading with its standard deviation, the IMU yaw and the
 yaw offset between them (site heading = IMU yaw + offset). Unknown heading: no needle,
-``heading unknown``. ``gauge_lines`` is pure, for the tests.
+``heading unknown``. ``show(t, large=True)`` draws a bigger ring (for tall terminals).
+``gauge_lines`` is pure, for the tests.
 """
 
 from __future__ import annotations
@@ -20,25 +21,31 @@ __all__ = ["Compass", "gauge_cells", "gauge_lines"]
 
 _ROWS = 7  # odd: a centre row
 _COLS = 15  # odd: a centre column; a cell is ~2x taller than wide, so the ring is 2x wider
+LARGE = (11, 23)
+"""(rows, columns) of the large gauge; it needs 26 columns of content with its labels."""
 _NEEDLE = {0: "─", 1: "╱", 2: "│", 3: "╲"}
 _ARROWS = "→↗↑↖←↙↓↘"
 _ROLE_STYLE = {"ring": "dim", "needle": "bold red", "tip": "bold red", "centre": "bold"}
 
 
-def gauge_cells(heading_deg: float | None) -> list[list[tuple[str, str]]]:
-    """The ring and needle as rows of (glyph, role); role is ring, needle, tip or centre."""
-    grid = [[(" ", "ring")] * _COLS for _ in range(_ROWS)]
-    cy, cx = _ROWS // 2, _COLS // 2
+def gauge_cells(heading_deg: float | None, rows: int = _ROWS,
+                cols: int = _COLS) -> list[list[tuple[str, str]]]:
+    """The ring and needle as rows of (glyph, role); role is ring, needle, tip or centre.
+    ``rows`` and ``cols`` are odd (a centre cell), ``cols`` about ``2 * rows``."""
+    grid = [[(" ", "ring")] * cols for _ in range(rows)]
+    cy, cx = rows // 2, cols // 2
     ry, rx = cy, cx
-    for k in range(16):
-        a = 2 * math.pi * k / 16
+    dots = 16 if rows <= _ROWS else 32
+    for k in range(dots):
+        a = 2 * math.pi * k / dots
         grid[cy - round(ry * math.sin(a))][cx + round(rx * math.cos(a))] = ("·", "ring")
     if heading_deg is not None:
         a = math.radians(heading_deg)
         octant = round(a / (math.pi / 4)) % 8
         reach = 0.8
-        for i in range(1, 9):
-            f = reach * i / 8
+        steps = 8 * cx // (_COLS // 2)
+        for i in range(1, steps + 1):
+            f = reach * i / steps
             grid[cy - round(ry * f * math.sin(a))][cx + round(rx * f * math.cos(a))] = (
                 _NEEDLE[octant % 4], "needle")
         tip = (cy - round(ry * reach * math.sin(a)), cx + round(rx * reach * math.cos(a)))
@@ -47,9 +54,9 @@ def gauge_cells(heading_deg: float | None) -> list[list[tuple[str, str]]]:
     return grid
 
 
-def gauge_lines(heading_deg: float | None) -> list[str]:
-    """The gauge as plain text rows (``_ROWS`` x ``_COLS``)."""
-    return ["".join(ch for ch, _ in row) for row in gauge_cells(heading_deg)]
+def gauge_lines(heading_deg: float | None, rows: int = _ROWS, cols: int = _COLS) -> list[str]:
+    """The gauge as plain text rows (``rows`` x ``cols``)."""
+    return ["".join(ch for ch, _ in row) for row in gauge_cells(heading_deg, rows, cols)]
 
 
 def _deg(v: float | None, std: float | None = None) -> str:
@@ -69,13 +76,14 @@ class Compass(LiveText):
     }
     """
 
-    def show(self, t: TelemetryView | None) -> None:
+    def show(self, t: TelemetryView | None, *, large: bool = False) -> None:
         heading = t.heading_deg if t is not None else None
-        text = Text(" " * (_COLS // 2) + "+y\n", style="dim")
-        for i, row in enumerate(gauge_cells(heading)):
+        rows, cols = LARGE if large else (_ROWS, _COLS)
+        text = Text(" " * (cols // 2) + "+y\n", style="dim")
+        for i, row in enumerate(gauge_cells(heading, rows, cols)):
             for ch, role in row:
                 text.append(ch, style=_ROLE_STYLE[role])
-            text.append(" +x\n" if i == _ROWS // 2 else "\n", style="dim")
+            text.append(" +x\n" if i == rows // 2 else "\n", style="dim")
         if t is None:
             text.append("heading  no data")
         else:

@@ -3,7 +3,9 @@
 Transport state and URL, the rover's id, software and protocol version (with a warning
 when the major differs), heartbeat age, packet loss, retries, round-trip time, and the
 counters of refused frames (CRC, malformed, authentication on both sides, XBee TX
-failures). ``health_text`` is pure, for the tests; the widget only shows it.
+failures); with ``detail`` (tall terminals) also the frame counts, the rover's boot id
+and what the transport last said. ``health_text`` is pure, for the tests; the widget only
+shows it.
 """
 
 from __future__ import annotations
@@ -15,8 +17,10 @@ from rover_tui.widgets.live_text import LiveText
 
 __all__ = ["LinkHealth", "compact_text", "health_text"]
 
+_DETAIL_COLS = 42  # the Live screen's link panel
 
-def health_text(link: LinkView) -> Text:
+
+def health_text(link: LinkView, *, detail: bool = False) -> Text:
     text = Text()
     state = link.transport.value.upper() if link.transport is not None else "REPLAY"
     bad = link.transport is not None and link.transport.value in ("lost", "closed")
@@ -53,6 +57,16 @@ def health_text(link: LinkView) -> Text:
     text.append(refused, style="bold red" if alarming else "")
     if link.radio_tx_failures:
         text.append(f" · radio tx {link.radio_tx_failures}", style="bold red")
+    if detail:
+        text.append("\nframes ", style="bold")
+        text.append(f"rx {link.frames_received} tx {link.frames_sent} lost {link.frames_lost}")
+        text.append("\nboot ", style="bold")
+        text.append("-" if link.boot_id is None else f"0x{link.boot_id:08X}")
+        if link.transport_detail and link.transport_detail != link.url:  # one line (the panel's height follows its line count)
+            said = link.transport_detail
+            said = said if len(said) <= _DETAIL_COLS else said[:_DETAIL_COLS - 1] + "…"
+            text.append("\n")
+            text.append(said, style="bold red" if bad else "dim")
     return text
 
 
@@ -85,6 +99,6 @@ class LinkHealth(LiveText):
     }
     """
 
-    def show(self, link: LinkView, *, compact: bool = False) -> None:
-        text = compact_text(link) if compact else health_text(link)
+    def show(self, link: LinkView, *, compact: bool = False, detail: bool = False) -> None:
+        text = compact_text(link) if compact else health_text(link, detail=detail)
         self.show_text(text)

@@ -16,6 +16,7 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Literal
 
+from rich.cells import cell_len
 from rich.text import Text
 from textual.app import RenderResult
 from textual.color import Color, ColorParseError
@@ -35,6 +36,7 @@ _CELL_ASPECT = 2.0  # a terminal cell is about twice as tall as it is wide
 _MARGIN = 0.08  # of the data span, around everything drawn
 _AXIS_COLS = 7  # columns plotext uses for the y tick labels and the frame
 _AXIS_ROWS = 3  # rows for the x tick labels and the frame
+_SEP = "  "  # between legend entries
 
 
 def heading_glyph(heading_rad: float) -> str:
@@ -130,20 +132,46 @@ class SitePlot(PlotextPlot):
         self.border_subtitle = self.legend()
         self.refresh()
 
-    def legend(self) -> str:
-        """What the glyphs mean, for the layers that are present."""
-        parts: list[str] = []
+    def on_resize(self) -> None:
+        self.border_subtitle = self.legend()  # the legend fits the new width
+
+    def legend_entries(self) -> list[str]:
+        """What the glyphs mean, for the layers that are present, in drawing order."""
+        return [entry for entry, _ in self._legend()]
+
+    def legend(self, width: int | None = None) -> str:
+        """The legend entries that fit in ``width`` cells (default: the bottom border's
+        room, or everything before the first layout). Whole entries only: when they do
+        not all fit, the least important are left out (the boundary and the step numbers
+        read without a key; the rover, the track and the plan least of all)."""
+        entries = self._legend()
+        if width is None:
+            edge = self.outer_size.width
+            width = edge - 6 if edge else 1 << 30  # the edge's ends, corners and blanks
+        chosen: set[int] = set()
+        used = -len(_SEP)
+        for index, (entry, _rank) in sorted(enumerate(entries), key=lambda e: e[1][1]):
+            cost = len(_SEP) + cell_len(entry)
+            if used + cost <= width:
+                chosen.add(index)
+                used += cost
+        return _SEP.join(entries[i][0] for i in sorted(chosen))
+
+    def _legend(self) -> list[tuple[str, int]]:
+        """(entry, rank: 0 the most important) for the layers that are present."""
+        parts: list[tuple[str, int]] = []
         if self._site is not None:
-            parts += ["▲ anchor", "┈ boundary"]
+            parts += [("▲ anchor", 4), ("┈ boundary", 7)]
         if self._plan is not None:
-            parts += ["◉ start", "━ plan" + (" (stale)" if self._stale else ""), "n target"]
+            parts += [("◉ start", 5), ("━ plan" + (" (stale)" if self._stale else ""), 2),
+                      ("n target", 6)]
         if self._track:
-            parts.append("• track")
+            parts.append(("• track", 1))
         if self._fixes:
-            parts.append("· fix")
+            parts.append(("· fix", 3))
         if self._rover is not None:
-            parts.append("● rover")
-        return "  ".join(parts)
+            parts.append(("● rover", 0))
+        return parts
 
     # ---------------------------------------------------------------- drawing
     def _rgb(self, variable: str, fallback: RGB) -> RGB:
@@ -213,10 +241,11 @@ class SitePlot(PlotextPlot):
         muted = self._rgb("foreground-muted", (128, 128, 128))
         self._canvas = self._rgb("surface", (30, 30, 30))  # text cells keep the canvas colour
         arrow_len = 0.06 * max(x1 - x0, y1 - y0)
-        # One text cell in metres, to put labels next to (not on) what they name.
+        # One text cell in metres, to put labels next to (not on) what they name. plotext
+        # maps the limits to the centres of the first and last cells, so n cells span n - 1.
         self._cell_m = (
-            (x1 - x0) / max(8, self.content_size.width - _AXIS_COLS),
-            (y1 - y0) / max(3, self.content_size.height - _AXIS_ROWS),
+            (x1 - x0) / max(7, self.content_size.width - _AXIS_COLS - 1),
+            (y1 - y0) / max(2, self.content_size.height - _AXIS_ROWS - 1),
         )
 
         if self._site is not None:

@@ -1,12 +1,15 @@
 """Mission progress and the estimate: state, step k of N, plan, position and velocity
 with their standard deviations, the raw fix, wheel PWM, health flags and the last
-command's outcome (``*`` after the plan id: the plan this session uploaded).
+command's outcome (``*`` after the plan id: the plan this session uploaded). With
+``detail`` (tall terminals) also the speed, the telemetry's age and the rover's clock.
 
 ``state_text`` is pure (for the tests); the widget only shows it. Times are the view's
 session clock, so a replayed log reads the same as the live run.
 """
 
 from __future__ import annotations
+
+import math
 
 from rich.text import Text
 
@@ -22,12 +25,17 @@ _RESULT_STYLE = {CommandStatus.PENDING: "yellow", CommandStatus.ACCEPTED: "green
                  CommandStatus.REFUSED: "bold red", CommandStatus.FAILED: "bold red"}
 
 
+_STALE_S = 1.0
+"""Telemetry older than this is shown in red (detail form)."""
+
+
 def _mm(v_m: float) -> str:
     return f"{1000 * v_m:.1f}"
 
 
-def state_text(view: RoverView, *, heading: bool = False) -> Text:
-    """The panel's lines; ``heading`` adds the heading line (when no yaw gauge is shown)."""
+def state_text(view: RoverView, *, heading: bool = False, detail: bool = False) -> Text:
+    """The panel's lines; ``heading`` adds the heading line (when no yaw gauge is shown),
+    ``detail`` the speed and the telemetry's age and rover clock."""
     text = Text()
     word = view.state_text
     text.append(word, style=_STATE_STYLE.get(word, "bold"))
@@ -45,6 +53,12 @@ def state_text(view: RoverView, *, heading: bool = False) -> Text:
     fix = ("none" if t.fix_x_m is None or t.fix_y_m is None
            else f"({t.fix_x_m:.3f}, {t.fix_y_m:.3f}) m  {t.fix_age_ms} ms old")
     text.append(f"\nfix {fix}")
+    if detail:
+        m, sec = divmod(t.rover_time_ms / 1000.0, 60.0)
+        text.append(f"\nspeed {math.hypot(t.vx_m_s, t.vy_m_s):.3f} m/s")
+        text.append(f"  rover clock {int(m):02d}:{sec:04.1f}")
+        text.append("\ntelemetry ")
+        text.append(f"{t.age_s:.1f} s old", style="bold red" if t.age_s > _STALE_S else "")
     motors = "motors on" if t.flags & TelemetryFlags.MOTORS_ENABLED else "motors off"
     pwm = f"PWM {t.left_pwm_pct:+d}/{t.right_pwm_pct:+d} %"
     if heading:
@@ -80,6 +94,6 @@ class StatePanel(LiveText):
     }
     """
 
-    def show(self, view: RoverView, *, heading: bool = False) -> None:
-        text = state_text(view, heading=heading)
+    def show(self, view: RoverView, *, heading: bool = False, detail: bool = False) -> None:
+        text = state_text(view, heading=heading, detail=detail)
         self.show_text(text)

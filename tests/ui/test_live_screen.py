@@ -18,7 +18,7 @@ from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.nav.types import RunState
 from rover_tui.screens.live import PLOT_INTERVAL_S, LiveScreen
 from rover_tui.widgets.banner import StatusBanner, banner_text
-from rover_tui.widgets.compass import gauge_lines
+from rover_tui.widgets.compass import LARGE, gauge_lines
 from rover_tui.widgets.event_log import EventLog, event_line
 from rover_tui.widgets.link_health import compact_text, health_text
 from rover_tui.widgets.range_table import HEADERS, table_text
@@ -115,6 +115,22 @@ def test_panels_text(views: dict[str, RoverView]) -> None:
     assert c.startswith("hb 4.") and "retries" in c
     assert any("↑" in line for line in gauge_lines(90.0))
     assert all("↑" not in line for line in gauge_lines(None))
+    big = gauge_lines(90.0, *LARGE)
+    assert len(big) == LARGE[0] and {len(line) for line in big} == {LARGE[1]}
+    assert any("↑" in line for line in big)
+
+
+def test_detail_lines_for_tall_terminals(views: dict[str, RoverView]) -> None:
+    s = state_text(views["running"], detail=True).plain
+    assert "speed 0.100 m/s" in s and "rover clock" in s and "telemetry 0.1 s old" in s
+    assert "speed" not in state_text(views["running"]).plain
+    lost = views["link_lost"].link
+    h = health_text(lost, detail=True).plain
+    assert f"frames rx {lost.frames_received} tx {lost.frames_sent}" in h and "boot " in h
+    assert h.splitlines()[-1].startswith("read failed")  # what the transport said
+    assert max(len(line) for line in h.splitlines()) <= 42  # one line each in the panel
+    opened = health_text(views["running"].link, detail=True).plain
+    assert opened.splitlines()[-1].startswith("boot ")  # the detail is the URL: not repeated
     row = views["estopped"].events[-1]
     assert event_line(row).plain.split()[1:3] == ["link", "INFO"]
     bar = replay_text(ReplayStatus("session-x", 30.0, 60.0, 2.0, True, False)).plain

@@ -16,6 +16,7 @@ from tests.ui.snapshot_apps.logs_app import make_logs
 
 WIDE = (120, 40)
 SMALL = (80, 24)
+TALL = (200, 50)
 
 
 async def settle(pilot) -> None:  # type: ignore[no-untyped-def]
@@ -24,7 +25,8 @@ async def settle(pilot) -> None:  # type: ignore[no-untyped-def]
 
 
 CASES = [("running", WIDE), ("running", SMALL), ("link_lost", WIDE), ("link_lost", SMALL),
-         ("estopped", WIDE), ("fault", SMALL), ("paused", WIDE), ("idle", SMALL)]
+         ("estopped", WIDE), ("fault", SMALL), ("paused", WIDE), ("idle", SMALL),
+         ("running", TALL), ("link_lost", TALL)]
 
 
 @pytest.mark.parametrize(("scenario", "size"), CASES,

@@ -65,6 +65,11 @@ async def test_layers_and_legend() -> None:
             "▲ anchor  ┈ boundary  ◉ start  ━ plan  n target  • track  · fix  ● rover"
         )
         assert plot.border_subtitle == plot.legend()
+        # Narrow: whole entries only, the least important left out, drawing order kept.
+        assert plot.legend(44) == "▲ anchor  ━ plan  • track  · fix  ● rover"
+        assert plot.legend(20) == "• track  ● rover"
+        assert plot.legend(6) == "━ plan" and plot.legend(4) == ""
+        assert plot.legend_entries()[0] == "▲ anchor" and len(plot.legend_entries()) == 8
         plot.set_plan(SQUARE, stale=True)
         assert plot.stale and "(stale)" in plot.legend()
         plot.clear_rover()

@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/missions.py            # 20 seeds, ~30 s realtime runs
     .venv/bin/python bench/missions.py --quick    # 3 seeds, ~10 s realtime runs
+    .venv/bin/python bench/missions.py --variants # where the runner's CPU goes (~6 min)
 
 Part 1 (accuracy and speed): each mission in missions/ with the default sim config
 (``SimConfig(seed=k)``) through the whole runner (``rover.simrun``: RoverCore, SimLoop, the
@@ -28,6 +29,11 @@ Bars (PASS/FAIL, exit status 1 if any fails): median stop error <= 1.0 cm, p95 <
 cross-track RMSE <= 2 cm, turn error <= 1.5 deg, simulation >= 200x real time, runner CPU
 in real time <= 1 % of one core. The machine and its load are printed: figures on a
 shared machine are noisy, so CPU time (not wall time) is what is compared.
+
+``--variants`` (diagnosis, no bars): the CPU of an empty 50 Hz ``select`` loop in this
+interpreter (the floor under any Python loop at that rate), then Part 2's runner at
+control 50 and 25 Hz and with the IMU at 100, 50 and 20 Hz, in alternating rounds (a VM's
+run-to-run noise is ~20 %: compare medians of alternating runs, never one pair).
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ import math
 import os
 import platform
 import select
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -211,7 +218,7 @@ class Operator:
 
 
 def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
-                       extra_config: str = "") -> dict[str, float]:
+                       extra_config: str = "", imu_rate_hz: int = 100) -> dict[str, float]:
     """The runner alone (hardware mode) against the pty bridge in another process.
     ``runner_prefix``: interpreter options for the runner (e.g. ``-m cProfile -o F``);
     ``extra_config``: more rover config YAML (e.g. ``control_hz: 25``)."""
@@ -233,7 +240,8 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
         cfg = d / "rover.yaml"
         cfg.write_text(
             f"site: {ROOT / 'sites/default.yaml'}\n"
-            f"devices:\n  rcm: {{url: {paths['rcm']}}}\n  imu: {{url: {paths['imu']}}}\n"
+            f"devices:\n  rcm: {{url: {paths['rcm']}}}\n"
+            f"  imu: {{url: {paths['imu']}, rate_hz: {imu_rate_hz}}}\n"
             f"  xbee: {{url: {host.path}}}\n"
             f"link: {{key_file: {KEY_FILE}}}\nmotors: {{sysfs_root: {paths['sysfs']}}}\n"
             f"log: {{path: {d / 'run.jsonl'}}}\n{extra_config}")
@@ -274,11 +282,48 @@ def in_process_cost(seconds: float) -> dict[str, float]:
             "status": 1.0 if run.client is not None and run.client.status == "completed" else 0.0}
 
 
+def idle_loop_cpu_pct(seconds: float = 10.0, hz: float = 50.0) -> float:
+    """CPU share of a loop that only sleeps in select() ``hz`` times a second."""
+    code = ("import select,time,resource\n"
+            f"end=time.monotonic()+{seconds}; nxt=time.monotonic()\n"
+            "r0=resource.getrusage(resource.RUSAGE_SELF)\n"
+            "while time.monotonic()<end:\n"
+            f"    nxt+={1.0 / hz}; select.select([],[],[],max(0.0,nxt-time.monotonic()))\n"
+            "r=resource.getrusage(resource.RUSAGE_SELF)\n"
+            "print(r.ru_utime+r.ru_stime-r0.ru_utime-r0.ru_stime)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    return 100.0 * float(out.stdout) / seconds
+
+
+def variants(seconds: float = 12.0, rounds: int = 3) -> int:
+    print(machine())
+    print(f"\nempty 50 Hz select loop: {idle_loop_cpu_pct():.2f} % of one core")
+    cases = {"control 50 Hz, IMU 100 Hz": ("", 100), "control 25 Hz, IMU 100 Hz":
+             ("control_hz: 25\n", 100), "control 50 Hz, IMU 50 Hz": ("", 50),
+             "control 50 Hz, IMU 20 Hz": ("", 20)}
+    got: dict[str, list[float]] = {name: [] for name in cases}
+    for _ in range(rounds):
+        for name, (extra, imu_hz) in cases.items():
+            got[name].append(split_process_cost(seconds, extra_config=extra,
+                                                imu_rate_hz=imu_hz)["cpu_pct"])
+    print(f"runner alone, ~{seconds:.0f} s mission, {rounds} alternating rounds "
+          "(% of one core):")
+    for name, values in got.items():
+        runs = ", ".join(f"{v:.2f}" for v in values)
+        print(f"  {name:28s} median {statistics.median(values):5.2f}   ({runs})")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="3 seeds, 10 s realtime runs")
     ap.add_argument("--seeds", type=int, help="seeds per mission (default 20, quick 3)")
+    ap.add_argument("--variants", action="store_true",
+                    help="only where the runner's CPU goes: idle loop, control/IMU rates")
     args = ap.parse_args()
+    if args.variants:
+        return variants()
     seeds = args.seeds or (3 if args.quick else 20)
     seconds = 10.0 if args.quick else 30.0
     print(machine())

@@ -47,6 +47,8 @@ __all__ = [
 
 # --- Words ------------------------------------------------------------------------------
 
+_STARTABLE = (RunState.LOADED, RunState.COMPLETED, RunState.ABORTED)
+_RESETTABLE = (RunState.ESTOPPED, RunState.FAULT, RunState.ABORTED, RunState.COMPLETED)
 _VERDICT_WORDS = {
     RangeVerdict.ACCEPTED: "accepted",
     RangeVerdict.REJECTED_POLICY: "rejected: policy",
@@ -382,3 +384,17 @@ class RoverView:
 
     def alarm(self, kind: AlarmKind) -> Alarm | None:
         return next((a for a in self.alarms if a.kind is kind), None)
+
+    def allows(self, action: str) -> bool:
+        """Whether the rover's state admits operator ``action`` (``upload``, ``start``,
+        ``pause``, ``resume``, ``abort``, ``reset``) now; ``can_command`` is separate."""
+        state = self.state
+        return {
+            "upload": True,
+            "start": state in _STARTABLE
+            and (self.uploaded_plan_id or self.plan_id) is not None,
+            "pause": state is RunState.RUNNING,
+            "resume": True,
+            "abort": state in (RunState.RUNNING, RunState.PAUSED),
+            "reset": state in _RESETTABLE,
+        }[action]

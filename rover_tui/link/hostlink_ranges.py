@@ -135,30 +135,22 @@ class AnchorRange:
             r.skip(_ANCHOR_RANGE_STRUCT.size)
             (aid, age, status, mtype, prm, cre, fre, prm_e, cre_e, fre_e, req, resp, noise,
              vpeak, pred, innov, _) = v
-            return cls(
-                anchor_id=aid, age_ms=age, range_status=status, measurement_type=mtype,
-                prm_mm=prm, cre_mm=cre, fre_mm=fre,
-                prm_err_mm=prm_e, cre_err_mm=cre_e, fre_err_mm=fre_e,
-                requester_led_flags=req, responder_led_flags=resp, noise=noise, vpeak=vpeak,
-                predicted_mm=None if pred == U16_NONE else pred,
-                innovation_mm=None if innov == I16_NONE else innov,
-                verdict=verdict,
-            )
-        anchor_id = r.u32("anchor_id")
-        age = r.u16("age_ms")
-        status, mtype = r.u8("range_status"), r.u8("measurement_type")
-        prm, cre, fre = r.u16("prm_mm"), r.u16("cre_mm"), r.u16("fre_mm")
-        prm_err, cre_err, fre_err = r.u16("prm_err_mm"), r.u16("cre_err_mm"), r.u16("fre_err_mm")
-        req_led, resp_led = r.u16("requester_led_flags"), r.u16("responder_led_flags")
-        noise, vpeak = r.u16("noise"), r.u16("vpeak")
-        pred = r.u16("predicted_mm")
-        innov = r.i16("innovation_mm")
-        verdict = r.enum("verdict", RangeVerdict)
+        else:  # short or bad: field by field, so the error names the field
+            aid = r.u32("anchor_id")
+            age = r.u16("age_ms")
+            status, mtype = r.u8("range_status"), r.u8("measurement_type")
+            prm, cre, fre = r.u16("prm_mm"), r.u16("cre_mm"), r.u16("fre_mm")
+            prm_e, cre_e, fre_e = r.u16("prm_err_mm"), r.u16("cre_err_mm"), r.u16("fre_err_mm")
+            req, resp = r.u16("requester_led_flags"), r.u16("responder_led_flags")
+            noise, vpeak = r.u16("noise"), r.u16("vpeak")
+            pred = r.u16("predicted_mm")
+            innov = r.i16("innovation_mm")
+            verdict = r.enum("verdict", RangeVerdict)
         return cls(
-            anchor_id=anchor_id, age_ms=age, range_status=status, measurement_type=mtype,
+            anchor_id=aid, age_ms=age, range_status=status, measurement_type=mtype,
             prm_mm=prm, cre_mm=cre, fre_mm=fre,
-            prm_err_mm=prm_err, cre_err_mm=cre_err, fre_err_mm=fre_err,
-            requester_led_flags=req_led, responder_led_flags=resp_led, noise=noise, vpeak=vpeak,
+            prm_err_mm=prm_e, cre_err_mm=cre_e, fre_err_mm=fre_e,
+            requester_led_flags=req, responder_led_flags=resp, noise=noise, vpeak=vpeak,
             predicted_mm=None if pred == U16_NONE else pred,
             innovation_mm=None if innov == I16_NONE else innov,
             verdict=verdict,

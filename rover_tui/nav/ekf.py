@@ -91,8 +91,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import replace
+from typing import TypeVar
 
 import numpy as np
 
@@ -185,6 +186,9 @@ __all__ = [
 ]
 
 AnchorSpec = Site | Mapping[int, tuple[float, float, float]]
+# x and P in one engine's form (``estimate``'s extrapolation runs on either).
+_X = TypeVar("_X", Vec4, FloatArray)
+_P = TypeVar("_P", Sym4, FloatArray)
 
 
 class RangeEkf:
@@ -502,49 +506,74 @@ class RangeEkf:
         is moved back along the velocity and P is left as is."""
         if self._t_s is None:
             raise ConfigError(Issue("RangeEkf.estimate before initialize"))
-        if isinstance(self._core, FilterpyCore):
-            return self._estimate_arrays(now_s, imu_yaw_rad)
         p = self.params
-        x, P = self._core.get()
-        extra = (now_s, imu_yaw_rad) if imu_yaw_rad is not None else None
         yaw_now = imu_yaw_rad if imu_yaw_rad is not None else self._latest_yaw()
-        if now_s > self._t_s:
-            ref = self._yaw_ref
-            segments, _ = drive_segments(self._wheels, self._t_s, now_s, self._drive, x, p)
-            for t0, t1, drive in segments:
-                dir_imu, last = imu_direction(self._imu, self._yaw_ref_t, t0, t1, ref, extra)
-                ref = last if last is not None else ref
-                target = active_target(drive, t0, p)
-                m = motion_terms(x, t1 - t0, dir_imu, target, self._motion, self._heading_known)
-                x, P = m.x, predict_sym(P, m)
-                if zupt_due(drive, t1, p) and zupt_needed_sym(x, P, p.zupt_sigma_m_s):
-                    x, P = zupt_update_sym(x, P, p.zupt_sigma_m_s)
-        elif now_s < self._t_s and self._heading_known and yaw_now is not None:
-            back = (self._t_s - now_s) * x[IV]
-            psi = yaw_now + x[ID]
-            x = (x[IX] - back * math.cos(psi), x[IY] - back * math.sin(psi), x[IV], x[ID])
+        if isinstance(self._core, FilterpyCore):  # the array steps (as it always was)
+            xa, Pa = self._extrapolate(
+                now_s, imu_yaw_rad, self.x, self.P, self._predict_arrays, zupt_needed, zupt_update
+            )
+            if (back := self._moved_back(now_s, xa, yaw_now)) is not None:
+                xa[IX], xa[IY] = back
+            return state_estimate(now_s, xa, Pa, yaw_now, p, self._heading_known)
+        x, P = self._core.get()
+        x, P = self._extrapolate(
+            now_s, imu_yaw_rad, x, P, self._predict_sym, zupt_needed_sym, zupt_update_sym
+        )
+        if (back := self._moved_back(now_s, x, yaw_now)) is not None:
+            x = (back[0], back[1], x[IV], x[ID])
         return state_estimate_sym(now_s, x, P, yaw_now, p, self._heading_known)
 
-    def _estimate_arrays(self, now_s: float, imu_yaw_rad: float | None) -> Estimate:
-        """``estimate`` with the array steps (the filterpy engine: as it always was)."""
+    def _extrapolate(
+        self,
+        now_s: float,
+        imu_yaw_rad: float | None,
+        x: _X,
+        P: _P,
+        predict: Callable[[_X, _P, float, tuple[float, float, int], SpeedTarget], tuple[_X, _P]],
+        needed: Callable[[_X, _P, float], bool],
+        zupt: Callable[[_X, _P, float], tuple[_X, _P]],
+    ) -> tuple[_X, _P]:
+        """``estimate``'s prediction of (x, P) from the filter time to ``now_s`` (if later)
+        through the buffered inputs, with one engine's steps; the filter is not changed."""
         assert self._t_s is not None
+        if now_s <= self._t_s:
+            return x, P
         p = self.params
-        x, P = self.x, self.P
         extra = (now_s, imu_yaw_rad) if imu_yaw_rad is not None else None
-        yaw_now = imu_yaw_rad if imu_yaw_rad is not None else self._latest_yaw()
-        if now_s > self._t_s:
-            ref = self._yaw_ref
-            segments, _ = drive_segments(self._wheels, self._t_s, now_s, self._drive, x, p)
-            for t0, t1, drive in segments:
-                dir_imu, last = imu_direction(self._imu, self._yaw_ref_t, t0, t1, ref, extra)
-                ref = last if last is not None else ref
-                target = active_target(drive, t0, p)
-                x, P = ekf_predict(x, P, t1 - t0, dir_imu, target, p, self._heading_known)
-                if zupt_due(drive, t1, p) and zupt_needed(x, P, p.zupt_sigma_m_s):
-                    x, P = zupt_update(x, P, p.zupt_sigma_m_s)
-        elif now_s < self._t_s and self._heading_known and yaw_now is not None:
-            back = (self._t_s - now_s) * float(x[IV])
-            psi = yaw_now + float(x[ID])
-            x[IX] -= back * math.cos(psi)
-            x[IY] -= back * math.sin(psi)
-        return state_estimate(now_s, x, P, yaw_now, p, self._heading_known)
+        ref = self._yaw_ref
+        segments, _ = drive_segments(self._wheels, self._t_s, now_s, self._drive, x, p)
+        for t0, t1, drive in segments:
+            dir_imu, last = imu_direction(self._imu, self._yaw_ref_t, t0, t1, ref, extra)
+            ref = last if last is not None else ref
+            x, P = predict(x, P, t1 - t0, dir_imu, active_target(drive, t0, p))
+            if zupt_due(drive, t1, p) and needed(x, P, p.zupt_sigma_m_s):
+                x, P = zupt(x, P, p.zupt_sigma_m_s)
+        return x, P
+
+    def _predict_sym(
+        self, x: Vec4, P: Sym4, dt_s: float, dir_imu: tuple[float, float, int], target: SpeedTarget
+    ) -> tuple[Vec4, Sym4]:
+        m = motion_terms(x, dt_s, dir_imu, target, self._motion, self._heading_known)
+        return m.x, predict_sym(P, m)
+
+    def _predict_arrays(
+        self,
+        x: FloatArray,
+        P: FloatArray,
+        dt_s: float,
+        dir_imu: tuple[float, float, int],
+        target: SpeedTarget,
+    ) -> tuple[FloatArray, FloatArray]:
+        return ekf_predict(x, P, dt_s, dir_imu, target, self.params, self._heading_known)
+
+    def _moved_back(
+        self, now_s: float, x: Vec4 | FloatArray, yaw_now: float | None
+    ) -> tuple[float, float] | None:
+        """The position at ``now_s`` before the filter time, moved back along the velocity
+        (None when ``now_s`` is not earlier, or the heading is unknown)."""
+        assert self._t_s is not None
+        if not (now_s < self._t_s and self._heading_known and yaw_now is not None):
+            return None
+        back = (self._t_s - now_s) * float(x[IV])
+        psi = yaw_now + float(x[ID])
+        return float(x[IX]) - back * math.cos(psi), float(x[IY]) - back * math.sin(psi)

@@ -30,11 +30,6 @@ def wrap_deg(angle_deg: float) -> float:
     return math.degrees(wrap_angle(math.radians(angle_deg)))
 
 
-def heading_of(dx: float, dy: float) -> float:
-    """Heading (rad) of the direction (dx, dy)."""
-    return math.atan2(dy, dx)
-
-
 def point_in_polygon(x: float, y: float, polygon: tuple[tuple[float, float], ...]) -> bool:
     """Even-odd rule; points on an edge count as inside (an operator's boundary is inclusive)."""
     n = len(polygon)

@@ -59,11 +59,8 @@ from rover_tui.link.rcm import (
     SetConfigRequest,
     encode,
 )
+from rover_tui.link.rcm.constants import PII_CONVERSATION_S, RANGE_INFO_FRAME_BYTES
 
-# Precision range time by PII, s (protocols §1.7; thesis fig. 2.6.5).
-PII_CONVERSATION_S = {4: 0.0065, 5: 0.0085, 6: 0.0125, 7: 0.020, 8: 0.036, 9: 0.067,
-                      10: 0.132}
-RANGE_INFO_FRAME_BYTES = 58  # A5 A5, u16 length, 52-byte payload, CRC (§1.4)
 _DEFAULT_ANTENNA = 0xFF  # requests: use the configured antenna mode
 RANGE_ID_BASE = 0x8000  # ranging msg ids: 0x8001.. (bring-up uses 1..0x7FFF)
 RANGE_ID_CYCLE = 1024

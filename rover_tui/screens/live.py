@@ -63,7 +63,6 @@ event log and range table get more rows."""
 XWIDE_COLS = 140
 """From this width (and ``XTALL_ROWS``) the yaw gauge is drawn larger (the plot, bound by
 its height there, has columns to spare)."""
-_STARTABLE = (RunState.LOADED, RunState.COMPLETED, RunState.ABORTED)
 
 
 def _thin(points: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float], ...]:
@@ -243,16 +242,7 @@ class LiveScreen(EstopFirst[None]):
             return False
         if v is None or not v.can_command:
             return None  # shown, disabled: no rover heard yet
-        enabled = {
-            "upload": True,
-            "start": state in _STARTABLE and (v.uploaded_plan_id or v.plan_id) is not None,
-            "pause": state is RunState.RUNNING,
-            "resume": True,
-            "abort": state in (RunState.RUNNING, RunState.PAUSED),
-            "reset": state in (RunState.ESTOPPED, RunState.FAULT, RunState.ABORTED,
-                               RunState.COMPLETED),
-        }[action]
-        return True if enabled else None
+        return True if v.allows(action) else None
 
     def action_upload(self) -> None:
         self.post_message(self.ActionRequested("upload"))

@@ -325,12 +325,15 @@ class MissionScreen(MissionFileActions, EstopFirst[None]):
         self._show_status()
         self.query_one("#upload-status", UploadStatusBar).outdated = self._upload_outdated()
 
+    def _where(self) -> str:
+        return self._filename() + (" ● modified" if self.dirty else "")
+
     def _editor_title(self) -> str:
-        return f"YAML · {self._filename()}" + (" ● modified" if self.dirty else "")
+        return f"YAML · {self._where()}"
 
     def _show_status(self) -> None:
         status = self.query_one("#mission-status", Static)
-        where = self._filename() + (" ● modified" if self.dirty else "")
+        where = self._where()
         verdict = verdict_text(self._current, self._plan, self._issues)
         status.update(f"{where}  │  {verdict}  │  site {self._site.name}")
         status.set_class(self._current is None, "-invalid")

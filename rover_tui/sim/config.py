@@ -24,13 +24,10 @@ from pathlib import Path
 from typing import Literal
 
 from rover_tui.errors import ConfigError, Issue
+from rover_tui.link.rcm.constants import PII_CONVERSATION_S
 from rover_tui.nav.site import Site
 from rover_tui.nav.types import Pose2D
 
-# Conversation time (s) by PII: protocols §1.7 / thesis fig. 2.6.5 "precision range time".
-PII_CONVERSATION_S: dict[int, float] = {
-    4: 0.0065, 5: 0.0085, 6: 0.0125, 7: 0.020, 8: 0.036, 9: 0.067, 10: 0.132,
-}  # fmt: skip
 PII_MAX_RANGE_M: dict[int, float] = {4: 35, 5: 60, 6: 88, 7: 125, 8: 177, 9: 250, 10: 354}
 RCM_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)  # §1.1
 IMU_BAUDS = (4800, 9600, 14400, 19200, 28800, 38400, 57600, 76800, 115200, 230400, 460800,

@@ -43,15 +43,18 @@ from rover_tui.link.framing import BadFrame
 from rover_tui.link.rcm import (
     ChannelizedRangeConfirm,
     ChannelizedRangeRequest,
+    ConfirmStatus,
     GetConfigConfirm,
     GetConfigRequest,
     GetStatusInfoConfirm,
     GetStatusInfoRequest,
     InvalidMessageConfirm,
+    MeasurementType,
     MsgType,
     RangeConfirm,
     RangeInfo,
     RangeRequest,
+    RangeStatus,
     RcmConfig,
     RcmDecoder,
     RcmMessage,
@@ -65,8 +68,13 @@ from rover_tui.link.rcm import (
     encode,
     encode_payload,
 )
+from rover_tui.link.rcm.constants import (
+    PII_CONVERSATION_S,
+    RANGE_INFO_FRAME_BYTES,
+    READY_INFO_FRAME_BYTES,
+)
 from rover_tui.nav.site import Site
-from rover_tui.sim.config import PII_CONVERSATION_S, SimConfig
+from rover_tui.sim.config import SimConfig
 from rover_tui.sim.device import TruthSource, UartDevice
 from rover_tui.sim.noise import NoiseBank
 from rover_tui.sim.rcm_model import RangeModel
@@ -75,11 +83,7 @@ BOOT_S = 0.05
 TIMEOUT_FACTOR = 1.5
 BROADCAST_ID = 0xFFFF_FFFF
 ANCHOR_CODE_CHANNEL = 0
-RANGE_INFO_FRAME_BYTES = 58  # A5 A5, u16 length, 52-byte payload, CRC (§1.4)
-READY_INFO_FRAME_BYTES = 10
-_STATUS_OK, _STATUS_FAILURE, _STATUS_UNSUPPORTED = 0, 1, 3
-_STATUS_WRONG_SIZE, _STATUS_UNRECOGNIZED = 5, 8
-_MEASURED = 1 | 2 | 4  # PRM, CRE and FRE valid
+_MEASURED = MeasurementType.PRM | MeasurementType.CRE | MeasurementType.FRE
 _EV_BOOT, _EV_DONE = 1, 2
 _new_tuple = tuple.__new__  # NamedTuple construction without its Python-level __new__
 # Confirm class of each request type, for status replies to a bad_payload request.
@@ -203,18 +207,18 @@ class SimRcm(UartDevice):
             self.radio_config = applied
             if msg.config.persist in (1, 2):
                 self._flash = applied
-            self._reply(SetConfigConfirm(msg.msg_id, _STATUS_OK), t)
+            self._reply(SetConfigConfirm(msg.msg_id, ConfirmStatus.SUCCESS), t)
         elif isinstance(msg, GetStatusInfoRequest):
             self._reply(self._status_info(msg.msg_id), t)
         elif isinstance(msg, SendDataRequest):
-            self._reply(SendDataConfirm(msg.msg_id, _STATUS_OK), t)
+            self._reply(SendDataConfirm(msg.msg_id, ConfirmStatus.SUCCESS), t)
         elif isinstance(msg, SetResponseDataRequest):
-            self._reply(SetResponseDataConfirm(msg.msg_id, _STATUS_OK), t)
+            self._reply(SetResponseDataConfirm(msg.msg_id, ConfirmStatus.SUCCESS), t)
         else:  # a confirm or an INFO: not something a host sends
             msg_type = int.from_bytes(encode_payload(msg)[:2], "big")
             self.stats.invalid += 1
             self._reply(InvalidMessageConfirm(msg.msg_id, msg_type, msg.msg_id,
-                                              _STATUS_UNRECOGNIZED), t)
+                                              ConfirmStatus.UNRECOGNIZED_MESSAGE_TYPE), t)
 
     def _bad_frame(self, t: float, bad: BadFrame) -> None:
         raw = bad.raw
@@ -224,13 +228,16 @@ class SimRcm(UartDevice):
         msg_type = int.from_bytes(raw[4:6], "big")
         msg_id = int.from_bytes(raw[6:8], "big")
         self.stats.invalid += 1
-        confirm = _CONFIRM_OF.get(msg_type)
-        if bad.reason == "bad_payload" and confirm is not None:
-            self._reply(confirm(msg_id, _STATUS_UNSUPPORTED), t)
-            return
-        status = _STATUS_WRONG_SIZE if bad.reason == "bad_length" else _STATUS_UNRECOGNIZED
         if bad.reason == "bad_payload":
-            status = _STATUS_UNSUPPORTED
+            confirm = _CONFIRM_OF.get(msg_type)
+            if confirm is not None:
+                self._reply(confirm(msg_id, ConfirmStatus.UNSUPPORTED_VALUE), t)
+                return
+            status = ConfirmStatus.UNSUPPORTED_VALUE
+        elif bad.reason == "bad_length":
+            status = ConfirmStatus.WRONG_MESSAGE_SIZE
+        else:
+            status = ConfirmStatus.UNRECOGNIZED_MESSAGE_TYPE
         self._reply(InvalidMessageConfirm(msg_id, msg_type, msg_id, status), t)
 
     def _range(self, t: float, msg_id: int, responder: int, antenna_mode: int, n_data: int,
@@ -238,12 +245,12 @@ class SimRcm(UartDevice):
         self.stats.requests += 1
         if t < self._busy_until:
             self.stats.busy_rejects += 1
-            self._reply(confirm(msg_id, _STATUS_FAILURE), t)
+            self._reply(confirm(msg_id, ConfirmStatus.GENERIC_FAILURE), t)
             return
         if responder == BROADCAST_ID:
-            self._reply(confirm(msg_id, _STATUS_UNSUPPORTED), t)
+            self._reply(confirm(msg_id, ConfirmStatus.UNSUPPORTED_VALUE), t)
             return
-        self._reply(confirm(msg_id, _STATUS_OK), t)
+        self._reply(confirm(msg_id, ConfirmStatus.SUCCESS), t)
         cfg = self.radio_config
         pii = cfg.pii
         conversation = PII_CONVERSATION_S[pii] + math.ceil(n_data / 4) * 32 * 2**pii * 1e-7
@@ -268,7 +275,7 @@ class SimRcm(UartDevice):
         msg_id, responder, antenna_mode, answered, duration_s = c
         stopwatch = int(duration_s * 1000.0 + 0.5)
         antenna = (antenna_mode & 0x0F) | ((antenna_mode & 0x0F) << 4)
-        ts = int((t - (self.power_on_s or 0.0)) * 1000.0) & 0xFFFF_FFFF  # _timestamp_ms
+        ts = self._timestamp_ms(t)
         if answered:
             x_m, y_m = self._world.position_at(t)
             cfg = self.radio_config
@@ -278,12 +285,13 @@ class SimRcm(UartDevice):
                  tof) = reading
                 self.stats.ranges += 1
                 self._send(encode(RangeInfo(
-                    msg_id, responder, 0, antenna, stopwatch, prm, cre, fre, prm_err, cre_err,
+                    msg_id, responder, RangeStatus.SUCCESS, antenna, stopwatch, prm, cre, fre,
+                    prm_err, cre_err,
                     fre_err, frv, frv_err, _MEASURED, led, led, noise, vpeak, tof, ts)), t)
                 return
         self.stats.timeouts += 1
-        self._send(encode(RangeInfo(msg_id, responder, 1, antenna, stopwatch, 0, 0, 0,
-                                    0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, ts)), t)
+        self._send(encode(RangeInfo(msg_id, responder, RangeStatus.TIMEOUT, antenna, stopwatch,
+                                    0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, ts)), t)
 
     def _status_info(self, msg_id: int) -> GetStatusInfoConfirm:
         return GetStatusInfoConfirm(

@@ -111,14 +111,7 @@ class SimRig:
         """Move the clock to ``t_s``: integrate the world, fire faults, fill the ports."""
         clock = self.clock
         if not self._faults and t_s - clock.now_s <= MAX_CHUNK_S:  # the usual, short step
-            # _step_to, inline (once per loop step)
-            clock.advance_to(t_s)
-            self.world.advance_to(t_s)
-            for port, device in self._devices:
-                if t_s >= device.quiet_until_s and port.plugged:
-                    ev = device.next_event_s()
-                    if ev is not None and ev <= t_s:
-                        port.pump()
+            self._step_to(t_s)
             return
         now = clock.now_s
         while True:

@@ -11,7 +11,7 @@ box (grown to include the anchors, so they can be drawn), and grades each cell:
 Each grade has a colour (from the app's theme) *and* a glyph, so the map also reads in a
 monochrome terminal. Anchors, the boundary and a cursor are drawn on top; the cursor
 (arrow keys) reports the GDOP and the predicted 1-σ position error there
-(:func:`predicted_error_m`, the Cramér-Rao bound at σ = 23 mm).
+(``nav.trilateration.predicted_error_m``, the Cramér-Rao bound at σ = 23 mm).
 """
 
 from __future__ import annotations
@@ -31,9 +31,8 @@ from textual.color import Color, ColorParseError
 from textual.message import Message
 from textual.widget import Widget
 
-from rover_tui.errors import GeometryError
 from rover_tui.nav.site import Site
-from rover_tui.nav.trilateration import DEFAULT_SIGMA_M, crlb_rmse, gdop_grid
+from rover_tui.nav.trilateration import DEFAULT_SIGMA_M, gdop_grid, predicted_error_m
 
 __all__ = [
     "GdopField",
@@ -83,32 +82,6 @@ def grade_of(gdop: float) -> GdopGrade:
         if gdop < grade.limit:
             return grade
     return GdopGrade.BAD
-
-
-def predicted_error_m(
-    site: Site, x_m: float, y_m: float, sigma_m: float = DEFAULT_SIGMA_M
-) -> float | None:
-    """Predicted 1-σ horizontal position error at (x, y): ``crlb_rmse`` in metres.
-
-    The rover is solved in plan view from horizontal ranges sqrt(r^2 - dz^2), so a range
-    error sigma becomes sigma * r / rho in the horizontal range (r slant, rho horizontal
-    distance); the plan-view CRLB with those per-anchor sigmas equals sigma times the
-    height-aware GDOP of the map. An anchor straight overhead (rho = 0) gives no
-    horizontal information and is left out. None where the bound does not exist.
-    """
-    anchors = site.positions_m(2)
-    p = np.array([x_m, y_m], dtype=np.float64)
-    rho = np.linalg.norm(anchors - p, axis=1)
-    keep = rho > 1e-9
-    if int(keep.sum()) < 2:
-        return None
-    dz = site.height_offsets_m()[keep]
-    slant = np.sqrt(rho[keep] ** 2 + dz**2)
-    sigmas = sigma_m * slant / rho[keep]
-    try:
-        return crlb_rmse(anchors[keep], p, sigmas)
-    except GeometryError:
-        return None
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -9,6 +10,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -79,6 +81,19 @@ def test_bad_input_is_one_clear_line_and_exit_2(tmp_path: Path, args: list[str],
     assert p.stderr.startswith("rover-runner: error: ")
 
 
+@contextlib.contextmanager
+def served(*args: str) -> Iterator[subprocess.Popen[str]]:
+    """``rover-runner --sim *args`` in the background, killed if the test left it running."""
+    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--sim", *args],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
 def _read_line(stream: object) -> str:
     line = stream.readline()  # type: ignore[attr-defined]
     assert line, "the runner exited"
@@ -87,10 +102,7 @@ def _read_line(stream: object) -> str:
 
 @pytest.mark.parametrize("serve", ["tcp", "pty"])
 def test_serving_a_host_link_until_sigterm(serve: str) -> None:
-    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--sim", "--serve",
-                             serve], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
-    try:
+    with served("--serve", serve) as proc:
         first = _read_line(proc.stdout)
         assert first.startswith("host link: ")
         url = first.split(": ", 1)[1].strip()
@@ -116,19 +128,12 @@ def test_serving_a_host_link_until_sigterm(serve: str) -> None:
         assert host.last_heartbeat.software_version.startswith("runner")
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(30) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
 
 
 def test_a_served_rover_greets_a_new_host_at_once_where_start_puts_it() -> None:
     """--start places the simulated rover (the TUI opens a mission and serves the rover at
     its start); a host that connects gets a heartbeat at once, not at the next one."""
-    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--sim",
-                             "--start=-150,200,90"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    try:
+    with served("--start=-150,200,90") as proc:
         url = _read_line(proc.stdout).split(": ", 1)[1].strip()
         host = HostEndpoint(load_key_file(ROOT / "configs/dev-link.key"), counter_offset=1024)
         time.sleep(0.6)  # the rover's own heartbeat timer is somewhere in its 1 s period
@@ -147,10 +152,6 @@ def test_a_served_rover_greets_a_new_host_at_once_where_start_puts_it() -> None:
         assert abs(telemetry.fix.x_mm + 1500) < 100 and abs(telemetry.fix.y_mm - 2000) < 100
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(30) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
 
 
 @pytest.mark.parametrize(("args", "expect"), [

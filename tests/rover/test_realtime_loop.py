@@ -45,12 +45,12 @@ class ClientPort:
         return True
 
 
-def build(name: str, sim: SimConfig | None = None
+def build(name: str, sim: SimConfig | None = None, rover: RoverConfig | None = None
           ) -> tuple[RealtimeLoop, MissionClient, SimRig, RoverCore]:
     m = mission(name)
     rig = SimRig(sim or SimConfig(seed=8), DEFAULT_SITE, m.start)
     clock = lambda: rig.now_s
-    core = RoverCore(RoverConfig(), DEFAULT_SITE, KEY, boot_id=9, start_s=0.0)
+    core = RoverCore(rover or RoverConfig(), DEFAULT_SITE, KEY, boot_id=9, start_s=0.0)
     client = MissionClient(KEY, encode_plan(m))
     ports = {name: PolledLink(f"sim://{name}", RealtimeLoop.link_callback(core, name, clock),
                               opener=rig.open_port) for name in ("rcm", "imu")}
@@ -123,20 +123,10 @@ def test_with_the_tick_schedule_the_rcm_is_read_at_ticks_only() -> None:
 
 
 def test_the_reply_schedule_still_flies_a_mission_at_the_radios_rate() -> None:
-    m = mission("straight-3m")
-    rig = SimRig(SimConfig(seed=8), DEFAULT_SITE, m.start)
-    clock = lambda: rig.now_s
     rover = RoverConfig()
     rover = dataclasses.replace(rover, ranging=dataclasses.replace(rover.ranging,
                                                                    schedule="reply"))
-    core = RoverCore(rover, DEFAULT_SITE, KEY, boot_id=9, start_s=0.0)
-    client = MissionClient(KEY, encode_plan(m))
-    ports = {name: PolledLink(f"sim://{name}", RealtimeLoop.link_callback(core, name, clock),
-                              opener=rig.open_port) for name in ("rcm", "imu")}
-    ports["host"] = ClientPort(client, rig)  # type: ignore[assignment]
-    loop = RealtimeLoop(core, ports, SimDriver(rig.motors), clock=clock,
-                        sleep_fn=lambda dt: rig.advance_to(rig.now_s + dt),
-                        select_fn=lambda *a: ([], [], []))
+    loop, client, rig, core = build("straight-3m", rover=rover)
     loop.run(until=lambda: client.finished or rig.now_s > 120.0)
     assert client.status == "completed", client.log
     assert core.rcm.stats.ranges / rig.now_s > 55  # ~66/s at PII 5: not one per tick

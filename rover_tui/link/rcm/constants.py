@@ -22,6 +22,14 @@ MAX_DATA_BYTES: Final = 1000
 # Longer length fields can only be a false sync, rejected as bad_length at once instead of
 # waiting for (and swallowing) up to 64 KiB of stream.
 MAX_PAYLOAD_BYTES: Final = 52 + 350 * 4
+RANGE_INFO_FRAME_BYTES: Final = 58  # A5 A5, u16 length, 52-byte payload, CRC (§1.4)
+READY_INFO_FRAME_BYTES: Final = 10  # A5 A5, u16 length, msgType + msgId, CRC
+
+# Precision range (conversation) time by PII, s (§1.7; thesis fig. 2.6.5): the runner's
+# request timing and the simulated radio's answer time both use it.
+PII_CONVERSATION_S: Final[dict[int, float]] = {
+    4: 0.0065, 5: 0.0085, 6: 0.0125, 7: 0.020, 8: 0.036, 9: 0.067, 10: 0.132,
+}  # fmt: skip
 
 _U8: Final = 0xFF
 _U16: Final = 0xFFFF

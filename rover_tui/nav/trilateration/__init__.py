@@ -113,7 +113,8 @@ detail):
 * ``locator``      - ``Locator`` (lls, ml, gc, centroid, robust, auto) and ``locate``;
 * ``cca``          - the CCA annulus / pairwise centroids behind ``method="centroid"``;
 * ``bounds``       - ``crlb``, ``crlb_rmse``, ``gdop`` and ``gdop_grid``;
-* ``site_locator`` - ``SiteLocator`` and ``locate_on_site`` (3-D ranges by anchor id).
+* ``site_locator`` - ``SiteLocator`` and ``locate_on_site`` (3-D ranges by anchor id),
+  ``predicted_error_m`` (the 1-σ error bound at a point of a site, for placement maps).
 """
 
 from __future__ import annotations
@@ -138,7 +139,11 @@ from rover_tui.nav.trilateration.common import ROBUST_MARGIN as ROBUST_MARGIN
 from rover_tui.nav.trilateration.core import Packed as Packed
 from rover_tui.nav.trilateration.core import Vec as Vec
 from rover_tui.nav.trilateration.locator import Locator, locate
-from rover_tui.nav.trilateration.site_locator import SiteLocator, locate_on_site
+from rover_tui.nav.trilateration.site_locator import (
+    SiteLocator,
+    locate_on_site,
+    predicted_error_m,
+)
 
 # __all__ is the public API as before the split; the tuning constants and the Vec / Packed
 # aliases imported above with ``as`` stay importable from here too, as they were.
@@ -156,4 +161,5 @@ __all__ = [
     "gdop_grid",
     "locate",
     "locate_on_site",
+    "predicted_error_m",
 ]

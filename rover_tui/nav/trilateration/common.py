@@ -129,16 +129,6 @@ def _as_anchors(anchors: ArrayLike) -> _FloatArray:
     return a
 
 
-def _check_ranges(ranges: ArrayLike, n: int, what: str = "ranges") -> _FloatArray:
-    r = np.asarray(ranges, dtype=np.float64)
-    if r.shape != (n,):
-        raise GeometryError(f"{what} must have shape ({n},) to match the anchors; got {r.shape}")
-    if not (np.isfinite(r).all() and (r >= 0.0).all()):
-        i = int(np.flatnonzero(~(np.isfinite(r) & (r >= 0.0)))[0])
-        raise GeometryError(f"{what}[{i}] = {r[i]} is not a finite, non-negative distance")
-    return r
-
-
 def _check_sigmas(sigmas: ArrayLike | None, n: int) -> _FloatArray:
     if sigmas is None:
         return np.full(n, DEFAULT_SIGMA_M)

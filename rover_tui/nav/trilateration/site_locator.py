@@ -17,6 +17,7 @@ import numpy as np
 from rover_tui.errors import GeometryError
 from rover_tui.nav.ranging import horizontal_range
 from rover_tui.nav.site import Site
+from rover_tui.nav.trilateration.bounds import crlb_rmse
 from rover_tui.nav.trilateration.common import CHI2_ALPHA, DEFAULT_SIGMA_M, LocateResult
 from rover_tui.nav.trilateration.locator import Locator
 
@@ -109,3 +110,29 @@ def locate_on_site(
     ``anchor_ids`` of the result names the rows of ``residuals_m``.
     """
     return SiteLocator(site).locate(ranges_by_anchor_id, sigmas_by_anchor_id, method)
+
+
+def predicted_error_m(
+    site: Site, x_m: float, y_m: float, sigma_m: float = DEFAULT_SIGMA_M
+) -> float | None:
+    """Predicted 1-σ horizontal position error at (x, y): ``crlb_rmse`` in metres.
+
+    The rover is solved in plan view from horizontal ranges sqrt(r^2 - dz^2), so a range
+    error sigma becomes sigma * r / rho in the horizontal range (r slant, rho horizontal
+    distance); the plan-view CRLB with those per-anchor sigmas equals sigma times the
+    height-aware GDOP of the map. An anchor straight overhead (rho = 0) gives no
+    horizontal information and is left out. None where the bound does not exist.
+    """
+    anchors = site.positions_m(2)
+    p = np.array([x_m, y_m], dtype=np.float64)
+    rho = np.linalg.norm(anchors - p, axis=1)
+    keep = rho > 1e-9
+    if int(keep.sum()) < 2:
+        return None
+    dz = site.height_offsets_m()[keep]
+    slant = np.sqrt(rho[keep] ** 2 + dz**2)
+    sigmas = sigma_m * slant / rho[keep]
+    try:
+        return crlb_rmse(anchors[keep], p, sigmas)
+    except GeometryError:
+        return None

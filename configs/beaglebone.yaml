@@ -32,20 +32,20 @@ ranging:
   #   reply - a request as soon as each RANGE_INFO is in: the radio's full rate (~66/s at
   #           PII 5, 115200 baud: ~15 ms per exchange), one more wake-up per range.
   # Measured on the dev VM (2 vCPU, CPython 3.11; bench/missions.py Part 2, devices on ptys,
-  # 50 Hz control, PII 5, IMU 100 Hz, log on): tick 2.9-3.6 % of a core, reply 4.5-4.9 %
-  # (filter.engine filterpy: 4.8 / 6.6 %). --speed max: tick ~79x, reply ~67x real time.
-  # Accuracy (Part 1, 20 seeds x 5 missions): stop error median / p95 0.40 / 1.09 cm with
-  # tick, 0.36 / 0.92 cm with reply; turns p95 0.89 / 0.88 deg. Every wake-up costs ~80-100 us
-  # of CPU before any work (a C program: ~40 us; cold caches after the sleep), so the
-  # wake-up count and the code touched per wake decide the figure.
+  # 50 Hz control, PII 5, IMU 100 Hz, log on): tick 3.3-3.7 % of a core, reply 4.4-4.5 %.
+  # With tick, Part 1 (20 seeds x 5 missions): stop error median / p95 0.40 / 1.09 cm,
+  # turns p95 0.89 deg. An empty 50 Hz select loop already costs 0.4-0.6 % of a core here
+  # (bench/missions.py --variants), so the wake-up count and the code run per wake decide
+  # the figure.
   schedule: tick
 
 filter:
   kind: ekf                # ekf | thesis
   params: {}               # nav.ekf.EkfParams overrides, e.g. {gate_probability: 0.999}
-  # The EKF's arithmetic (the same filter, states equal to ~1e-15): float - plain Python
-  # floats, ~12 us per range; filterpy - filterpy's ExtendedKalmanFilter on numpy arrays,
-  # ~55 us per range, and ~1 s more start-up (filterpy imports scipy; more on a Cortex-A8).
+  # The EKF's arithmetic (the same filter: steps agree to 1e-12, whole runs to 1e-9, same
+  # verdicts; tests/nav/test_ekf.py): float - plain Python floats, 8.8 us median per update
+  # (bench/tracking.py); filterpy - filterpy's ExtendedKalmanFilter on numpy arrays, several
+  # times slower, and ~1 s more start-up (filterpy imports scipy; more on a Cortex-A8).
   engine: float
 
 control: {}                # nav.control.ControlParams overrides, e.g. {left_base_pct: 70}

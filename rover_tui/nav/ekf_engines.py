@@ -4,7 +4,8 @@
 predict, range update, zero-velocity update, offset reset and inflation to a core:
 ``FloatCore`` (x and P as Python floats, the ``*_sym`` steps of ``ekf_steps_float``) or
 ``FilterpyCore`` (filterpy's ``ExtendedKalmanFilter`` on numpy arrays). Both run the same
-equations (tests check them against each other to ~1e-15); "float" is ~5x cheaper.
+equations (tests check steps against each other to 1e-12, whole runs to 1e-9); "float"
+is several times cheaper.
 
 The boundary is filterpy itself: it imports scipy.stats, about a second of start-up (more on
 the BeagleBone), so it is imported here on first use of the "filterpy" engine only, never

@@ -118,9 +118,10 @@ class FilterConfig:
     params: tuple[tuple[str, float], ...] = ()
     """``EkfParams`` field overrides (kind ekf only)."""
     engine: str = "float"
-    """How the EKF does its algebra (``nav.ekf.ENGINES``; the same filter, equal to ~1e-15):
-    ``float`` (plain Python floats, ~12 us per range) or ``filterpy`` (filterpy's
-    ``ExtendedKalmanFilter`` on numpy arrays, ~55 us per range, and ~1 s more start-up:
+    """How the EKF does its algebra (``nav.ekf.ENGINES``; the same filter, runs agree to 1e-9):
+    ``float`` (plain Python floats, 8.8 us median per update in bench/tracking.py) or
+    ``filterpy`` (filterpy's ``ExtendedKalmanFilter`` on numpy arrays, several times
+    slower, and ~1 s more start-up:
     filterpy imports scipy)."""
 
 

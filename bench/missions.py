@@ -18,12 +18,14 @@ Part 2 (runner cost, as on the BeagleBone): the runner in hardware mode (``rover
 pseudo-terminals by the simulator's pty bridge (``python -m rover_tui.sim.cli``) in
 another process, the motors written to a fake sysfs tree the bridge mirrors into the
 world, and this process as the operator on a third pty (transparent XBee). A ~30 s
-mission; the runner's CPU (utime + stime from /proc) over the mission's wall time is its
-share of one core. For comparison: the same with ``ranging.schedule: reply`` (a request
-on every reply, ~66 ranges/s, one more wake-up per range; the default ``tick`` sends one
-per control cycle), and the mission with the simulator in the runner's process (``--sim
---speed realtime``). Also the runner's start-up time (spawn to first heartbeat on the
-link) and peak RSS (VmHWM).
+straight mission; the runner's CPU (utime + stime from /proc) over the mission's wall time
+is its share of one core (the bar). With it, from the run log: control ticks/s and
+ranges/s in that window. For comparison: a 40 cm square (four stops and four turns, where
+the executor asks for 50 Hz ticks), the straight mission with ``ranging.schedule: reply``
+(a request on every reply, the radio's rate, one more wake-up per range; the default
+``tick`` sends one per control tick), and with the simulator in the runner's process
+(``--sim --speed realtime``). Also the runner's start-up time (spawn to first heartbeat
+on the link) and peak RSS (VmHWM).
 
 Bars (PASS/FAIL, exit status 1 if any fails): median stop error <= 1.0 cm, p95 <= 2.5 cm,
 cross-track RMSE <= 2 cm, turn error <= 1.5 deg, simulation >= 200x real time, runner CPU
@@ -32,7 +34,7 @@ shared machine are noisy, so CPU time (not wall time) is what is compared.
 
 ``--variants`` (diagnosis, no bars): the CPU of an empty 50 Hz ``select`` loop in this
 interpreter (the floor under any Python loop at that rate), then Part 2's runner at
-control 50 and 25 Hz and with the IMU at 100, 50 and 20 Hz, in alternating rounds (a VM's
+control 10, 20 and 50 Hz and with the IMU at 100 and 50 Hz, in alternating rounds (a VM's
 run-to-run noise is ~20 %: compare medians of alternating runs, never one pair).
 """
 
@@ -166,10 +168,12 @@ def proc_hwm_mb(pid: int) -> float:
     return math.nan
 
 
-def mission_text(seconds: float) -> str:
+def mission_text(seconds: float, turns: bool = False) -> str:
+    start = "name: bench\nstart: {x_cm: -150, y_cm: 200, heading_deg: 0}\nsteps:\n"
+    if turns:  # a 40 cm square, counter-clockwise: ~4 x (6 s forward + 4 s turning)
+        return start + "  - forward: 40\n  - turn: 90\n" * 4
     cm = max(20, round(7.0 * seconds))  # 7 cm/s
-    return (f"name: bench\nstart: {{x_cm: -150, y_cm: 200, heading_deg: 0}}\n"
-            f"steps:\n  - forward: {cm}\n")
+    return start + f"  - forward: {cm}\n"
 
 
 class Operator:
@@ -218,11 +222,13 @@ class Operator:
 
 
 def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
-                       extra_config: str = "", imu_rate_hz: int = 100) -> dict[str, float]:
+                       extra_config: str = "", imu_rate_hz: int = 100,
+                       turns: bool = False) -> dict[str, float]:
     """The runner alone (hardware mode) against the pty bridge in another process.
     ``runner_prefix``: interpreter options for the runner (e.g. ``-m cProfile -o F``);
-    ``extra_config``: more rover config YAML (e.g. ``control_hz: 25``)."""
-    plan = encode_plan(parse_mission(mission_text(seconds)))
+    ``extra_config``: more rover config YAML (e.g. ``control_hz: 20``); ``turns``: a
+    small square instead of one straight leg (turns and stops: more fine ticks)."""
+    plan = encode_plan(parse_mission(mission_text(seconds, turns)))
     with tempfile.TemporaryDirectory(prefix="rover-bench-") as tmp:
         d = Path(tmp)
         bridge = subprocess.Popen(
@@ -250,6 +256,7 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                                    "--config", str(cfg)], cwd=ROOT, stdout=subprocess.DEVNULL)
         op = Operator(host, plan)
         cpu0 = wall0 = math.nan
+        started_t: float | None = None
         try:
             deadline = time.monotonic() + seconds + 60
             while op.phase != "done" and time.monotonic() < deadline:
@@ -258,6 +265,18 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                     cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
             cpu1, wall1 = proc_cpu_s(runner.pid), time.monotonic()
             hwm = proc_hwm_mb(runner.pid)
+            ranges = ticks = 0  # in the mission's window, from the run log
+            log_path = d / "run.jsonl"
+            for line in log_path.read_text().splitlines() if log_path.exists() else ():
+                if line.startswith(('{"k":"rng"', '{"k":"tick"')):
+                    t = float(line.split('"t":', 1)[1].split(",", 1)[0])
+                    if started_t is not None and started_t <= t <= started_t + wall1 - wall0:
+                        if line.startswith('{"k":"rng"'):
+                            ranges += 1
+                        else:
+                            ticks += 1
+                elif started_t is None and line.startswith('{"k":"op"') and '"START"' in line:
+                    started_t = float(line.split('"t":', 1)[1].split(",", 1)[0])
         finally:
             runner.terminate()
             runner.wait(20)
@@ -267,7 +286,9 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
         if math.isnan(cpu0):
             raise RuntimeError(f"the mission did not start (operator phase {op.phase})")
         startup = (op.first_heartbeat_s or math.nan) - t_spawn
-        return {"cpu_pct": 100.0 * (cpu1 - cpu0) / (wall1 - wall0), "wall_s": wall1 - wall0,
+        span = wall1 - wall0
+        return {"cpu_pct": 100.0 * (cpu1 - cpu0) / span, "wall_s": span,
+                "ranges_s": ranges / span, "ticks_s": ticks / span,
                 "startup_s": startup, "rss_mb": hwm, "completed": float(op.phase == "done"),
                 "runner_exit": float(runner.returncode)}
 
@@ -299,9 +320,9 @@ def idle_loop_cpu_pct(seconds: float = 10.0, hz: float = 50.0) -> float:
 def variants(seconds: float = 12.0, rounds: int = 3) -> int:
     print(machine())
     print(f"\nempty 50 Hz select loop: {idle_loop_cpu_pct():.2f} % of one core")
-    cases = {"control 50 Hz, IMU 100 Hz": ("", 100), "control 25 Hz, IMU 100 Hz":
-             ("control_hz: 25\n", 100), "control 50 Hz, IMU 50 Hz": ("", 50),
-             "control 50 Hz, IMU 20 Hz": ("", 20)}
+    cases = {"control 10 Hz, IMU 100 Hz": ("", 100), "control 20 Hz, IMU 100 Hz":
+             ("control_hz: 20\n", 100), "control 50 Hz, IMU 100 Hz": ("control_hz: 50\n", 100),
+             "control 10 Hz, IMU 50 Hz": ("", 50)}
     got: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(rounds):
         for name, (extra, imu_hz) in cases.items():
@@ -334,14 +355,19 @@ def main() -> int:
     print(f"\nPart 2: runner cost in --speed realtime, PII 5, IMU 100 Hz, ~{seconds:.0f} s "
           "mission")
     split = split_process_cost(seconds)
+    square = split_process_cost(seconds, turns=True)
     reply = split_process_cost(seconds, extra_config="ranging: {schedule: reply}\n")
     inproc = in_process_cost(seconds)
     print(f"  runner alone (hardware mode, devices on ptys in another process): "
           f"{split['cpu_pct']:.2f} % of one core over {split['wall_s']:.1f} s; "
           f"start-up (spawn to first heartbeat) {split['startup_s']:.2f} s; "
-          f"peak RSS {split['rss_mb']:.1f} MB")
-    print(f"  the same with ranging.schedule: reply (~66 ranges/s): "
-          f"{reply['cpu_pct']:.2f} % of one core")
+          f"peak RSS {split['rss_mb']:.1f} MB; {split['ticks_s']:.1f} ticks/s, "
+          f"{split['ranges_s']:.1f} ranges/s")
+    print(f"  the same on a 40 cm square (4 stops, 4 turns: more fine ticks): "
+          f"{square['cpu_pct']:.2f} % of one core over {square['wall_s']:.1f} s; "
+          f"{square['ticks_s']:.1f} ticks/s, {square['ranges_s']:.1f} ranges/s")
+    print(f"  the same with ranging.schedule: reply: "
+          f"{reply['cpu_pct']:.2f} % of one core, {reply['ranges_s']:.1f} ranges/s")
     print(f"  runner + simulator in one process (--sim --speed realtime): "
           f"{inproc['cpu_pct']:.2f} % of one core over {inproc['wall_s']:.1f} s")
     print(f"  {machine()}")
@@ -360,7 +386,7 @@ def main() -> int:
         print(f"  {'PASS' if ok else 'FAIL'}  {text}: {value}")
     for f in failures:
         print(f"  failed run: {f}")
-    print(json.dumps({"part1": agg, "split": split, "split_reply": reply,
+    print(json.dumps({"part1": agg, "split": split, "split_square": square, "split_reply": reply,
                       "in_process": inproc}))
     return 0 if all(ok for _, ok, _ in bars) else 1
 

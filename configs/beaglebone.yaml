@@ -2,8 +2,9 @@
 # Relative paths are relative to this file. Every key is optional except devices.*.url.
 rover_id: 3                          # u16, announced in heartbeats
 site: /etc/rover-runner/site.yaml    # anchors (mm), the rover's radio id, the boundary
-control_hz: 50                       # executor / motor update rate: the loop wakes this often
-                                     # (the controller is tuned for 50; 25 Hz times out turns)
+control_hz: 10                       # executor / motor update rate while cruising; near a
+                                     # stop, a turn's end or a nudge the executor asks for
+                                     # 50 Hz itself (executor: {fine_period_s: 0.02})
 
 devices:
   # UART1 (P9.24 TX, P9.26 RX): the P410 RCM, 115200 8N1 (thesis 5.1.2).
@@ -27,8 +28,9 @@ ranging:
   request_timeout_s: 0.1   # give up a RANGE_INFO after this
   check_node_id: true      # the radio must be the site's rover radio
   # When the next range request goes out; the range rate against the runner's CPU:
-  #   tick  - one request per control cycle, read at the next one: <= control_hz ranges/s
-  #           (50/s) and ONE wake-up per cycle (the loop never waits on the RCM).
+  #   tick  - one request per control tick, read at the next one: control_hz ranges/s
+  #           (10/s cruising, up to 50/s in the fine ticks near stops and turns) and ONE
+  #           wake-up per tick (the loop never waits on the RCM).
   #   reply - a request as soon as each RANGE_INFO is in: the radio's full rate (~66/s at
   #           PII 5, 115200 baud: ~15 ms per exchange), one more wake-up per range.
   # Measured on the dev VM (2 vCPU, CPython 3.11; bench/missions.py Part 2, devices on ptys,

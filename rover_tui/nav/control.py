@@ -31,6 +31,9 @@ from rover_tui.nav.geometry import angle_diff, wrap_angle
 from rover_tui.nav.mission import Leg
 from rover_tui.nav.types import STOP, Estimate, WheelCommand
 
+YAW_REF_PERIOD_S = 0.02
+"""The sample period at which ``yaw_alpha`` / ``yaw_beta`` are given (50 Hz)."""
+
 
 @dataclass(frozen=True, slots=True)
 class ControlParams:
@@ -113,10 +116,15 @@ class ControlParams:
     nominal_turn_rate_rad_s: float = math.radians(30.0)
     """Typical turn rate, for expected durations and timeouts only (rad/s)."""
     yaw_alpha: float = 0.3
-    """Alpha-beta yaw filter position gain (per sample). With 1 deg noise at 50 Hz the
-    filtered yaw has ~0.45 deg noise."""
+    """Alpha-beta yaw filter position gain per sample at the reference period
+    ``YAW_REF_PERIOD_S`` (50 Hz); at another sample period ``dt`` the filter uses
+    ``alpha * dt / YAW_REF_PERIOD_S`` (at most 1), the same continuous-time filter, so
+    its bandwidth does not depend on the sample rate. With 1 deg noise at 50 Hz the
+    filtered yaw has ~0.45 deg noise. The executor feeds it at most 50 Hz
+    (``executor._YAW_MIN_SPACING_S``: why)."""
     yaw_beta: float = 0.03
-    """Alpha-beta yaw filter rate gain (per sample)."""
+    """Alpha-beta yaw filter rate gain per sample at ``YAW_REF_PERIOD_S``; scaled by
+    ``(dt / YAW_REF_PERIOD_S) ** 2`` at another period."""
     yaw_still_samples: int = 50
     """Memory of the standstill yaw average (samples). While the rover stands still the
     rate is known to be zero (a zero-velocity update): the yaw becomes the mean of the
@@ -238,8 +246,9 @@ def yaw_filter_step(
         return YawState(yaw, 0.0, t_s, meas, yaw_rad, n)
     predicted = state.yaw_rad + state.rate_rad_s * dt  # x- = x + v dt
     residual = meas - predicted  # r = z - x-
-    yaw = predicted + params.yaw_alpha * residual  # x = x- + alpha r
-    rate = state.rate_rad_s + params.yaw_beta / dt * residual  # v = v + (beta / dt) r
+    k = dt / YAW_REF_PERIOD_S  # gains for this period: the same continuous-time filter
+    yaw = predicted + min(1.0, params.yaw_alpha * k) * residual  # x = x- + alpha r
+    rate = state.rate_rad_s + params.yaw_beta * k * k / dt * residual  # v += (beta / dt) r
     return YawState(yaw, rate, t_s, meas, yaw_rad)
 
 
@@ -425,6 +434,11 @@ class TurnController:
     @property
     def done(self) -> bool:
         return self._done
+
+    @property
+    def stopped_since_s(self) -> float | None:
+        """When the turn last stopped to be judged (None while turning or nudging)."""
+        return self._stopped_since
 
     def update(
         self, heading_rad: float, rate_rad_s: float, t_s: float, previous: WheelCommand, dt_s: float

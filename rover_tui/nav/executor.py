@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 
 from rover_tui.nav.control import (
+    YAW_REF_PERIOD_S,
     ControlParams,
     LineDiagnostics,
     LineFollower,
@@ -68,6 +69,13 @@ __all__ = [
 
 
 
+# The yaw filter's gains are tuned for 50 Hz samples (control.YAW_REF_PERIOD_S); a 100 Hz
+# IMU's samples in between are skipped. Feeding all of them with rescaled gains was tried:
+# with worn motors (sim-configs/motor-mismatch.yaml, zigzag and square-1m, seeds 0-5, 10 Hz
+# control) turns then hunted around the target and timed out in 6 of 12 runs, against 0 of
+# 12 with the samples spaced like this. The tolerance absorbs timestamp jitter.
+_YAW_MIN_SPACING_S = YAW_REF_PERIOD_S - 0.002
+_MIN_WAKE_S = 0.001  # the soonest next update an executor asks for (s)
 _RESETTABLE = (RunState.ESTOPPED, RunState.FAULT, RunState.ABORTED, RunState.COMPLETED)
 _LOADABLE = (RunState.IDLE, RunState.LOADED, RunState.COMPLETED, RunState.ABORTED, RunState.FAULT)
 
@@ -93,6 +101,7 @@ class MissionExecutor:
         self._last_cmd = STOP
         self._fault: FaultKind | None = None
         self._fault_reason: str | None = None
+        self._wake_s = math.inf
         self._clear_run()
 
     # -- state ----------------------------------------------------------------------------
@@ -294,11 +303,8 @@ class MissionExecutor:
             else min(self.params.max_dt_s, max(0.0, t_s - self._last_t_s))
         )
         self._last_t_s = t_s
-        if imu_yaw_rad is not None and math.isfinite(imu_yaw_rad):
-            still = self._last_motion_t_s is None or (
-                t_s - self._last_motion_t_s >= self.control.standstill_after_s
-            )
-            self._yaw.update(imu_yaw_rad, t_s, still)
+        if imu_yaw_rad is not None:
+            self.on_imu(t_s, imu_yaw_rad)
         if estimate is not None and math.isfinite(estimate.x_m) and math.isfinite(estimate.y_m):
             self._estimate = estimate
             offset = estimate.yaw_offset_rad
@@ -315,7 +321,68 @@ class MissionExecutor:
         self._last_cmd = command
         if not command.is_stop:
             self._last_motion_t_s = t_s
+        self._wake_s = self._plan_wake(t_s)
         return self._output(t_s, command, events)
+
+    def on_imu(self, t_s: float, yaw_rad: float) -> None:
+        """One IMU yaw sample (its measurement time), for the yaw filter. The runner feeds
+        every sample as it is read, so the filter runs on the IMU's clock whatever the
+        control rate; ``update``'s ``imu_yaw_rad`` is the same for callers that have only
+        the latest sample."""
+        if not math.isfinite(yaw_rad):
+            return
+        st = self._yaw.state
+        if st is not None and 0.0 <= t_s - st.t_s < _YAW_MIN_SPACING_S:
+            return  # the filter takes samples at its tuned rate (see _YAW_MIN_SPACING_S)
+        last = self._last_motion_t_s
+        still = last is None or t_s - last >= self.control.standstill_after_s
+        self._yaw.update(yaw_rad, t_s, still)
+
+    def next_update_s(self) -> float:
+        """When this executor next needs an ``update`` to decide on time (``math.inf``:
+        the loop's own control rate is enough). Close to a decision (the last
+        ``fine_horizon_s`` of a forward leg, a turn's slow-down, creep and nudges) it asks
+        for ``fine_period_s``; a settle or a wait asks for its end. So the accuracy of
+        stops and turns does not depend on the control rate, and the loop can run slowly
+        while it only cruises (the runner's CPU follows its wake-ups)."""
+        return self._wake_s if self._state is RunState.RUNNING else math.inf
+
+    def _plan_wake(self, t_s: float) -> float:
+        # Never now or earlier: a deadline computed as start + duration can compare as
+        # not yet reached at that very time (rounding), and the loop must move on.
+        return max(self._wake_for(t_s), t_s + _MIN_WAKE_S)
+
+    def _wake_for(self, t_s: float) -> float:
+        leg = self._leg()
+        if self._state is not RunState.RUNNING or leg is None:
+            return math.inf
+        p = self.params
+        fine = t_s + p.fine_period_s
+        if leg.kind is LegKind.FORWARD:
+            if self._settle_since_t_s is not None:
+                return self._settle_since_t_s + p.stop_settle_s
+            diag = self._line_diag
+            if diag is None:
+                return fine
+            speed = max(leg.speed_m_s, diag.along_speed_m_s)
+            horizon = speed * (p.fine_horizon_s + self.control.stop_lag_s)
+            return fine if diag.along_remaining_m <= horizon else math.inf
+        if leg.kind is LegKind.TURN:
+            turn, diag_t = self._turn, self._turn_diag
+            if turn is None or diag_t is None:
+                return fine
+            if turn.done:
+                return fine
+            since = turn.stopped_since_s
+            if since is not None:
+                return since + self.control.turn_settle_s
+            if turn.nudges:
+                return fine  # a nudge starts from rest: its rate says nothing yet
+            c = self.control
+            window = c.turn_aim_rad + abs(diag_t.rate_rad_s) * (c.turn_stop_lag_s
+                                                                 + p.fine_horizon_s)
+            return fine if abs(diag_t.remaining_rad) <= window else math.inf
+        return self._leg_started_t_s + self._paused_total_s + leg.duration_s
 
     def _output(
         self, t_s: float, command: WheelCommand, events: list[ExecutorEvent]

@@ -47,9 +47,17 @@ class ExecutorParams:
     """Overshooting a target by more than this (a late fix passed it) is a fault (m)."""
     max_cross_track_m: float = 0.5
     """Being farther than this from the leg's line is a fault (m)."""
-    max_dt_s: float = 0.1
+    max_dt_s: float = 0.15
     """The rate limit never uses more than this as the time since the last command (s), so
-    a stalled loop cannot license a big PWM jump."""
+    a stalled loop cannot license a big PWM jump (above the 0.1 s cycle of a 10 Hz loop)."""
+    fine_period_s: float = 0.02
+    """Close to a decision (a stop, a turn's end, a nudge) the executor asks to be updated
+    at least this often (s; 50 Hz), whatever the loop's control rate
+    (``MissionExecutor.next_update_s``)."""
+    fine_horizon_s: float = 0.25
+    """How early before a decision the fine updates begin: this long before a forward
+    leg's stop point at its speed, or before a turn's stop point at its rate (s); more
+    than a slow loop's period, so its last tick before the stop is never too late."""
 
     def __post_init__(self) -> None:
         for f in fields(self):

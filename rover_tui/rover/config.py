@@ -102,12 +102,15 @@ class RangingConfig:
     pii: int = 5
     antenna_mode: int = 0
     request_timeout_s: float = 0.1
-    """A RANGE_INFO not seen this long after its request is given up (a lost reply)."""
+    """A RANGE_INFO not seen this long after its request is given up (a lost reply). With
+    ``schedule: tick`` the reply is read at the next tick, so the runner uses at least
+    1.5 control periods (0.15 s at 10 Hz)."""
     check_node_id: bool = True
     """Bring-up fails when the radio's node id is not the site's rover radio id."""
     schedule: str = "tick"
     """When the next range request goes out (``rover.rcm_session``): ``tick``, once per
-    control cycle (at most ``control_hz`` ranges/s; the loop wakes once per cycle), or
+    control tick (``control_hz`` ranges/s while cruising, up to 50/s in the executor's fine
+    ticks near stops and turns; the loop wakes once per tick), or
     ``reply``, as soon as a RANGE_INFO is in (the radio's full rate, ~66/s at PII 5; one
     more wake-up per range). See configs/beaglebone.yaml for the CPU cost of each."""
 
@@ -171,6 +174,14 @@ class LogConfig:
     """Ground-truth samples per second in simulation."""
 
 
+DEFAULT_CONTROL_HZ = 10.0
+"""The control loop's own rate (``control_hz``). Near a stop, a turn's end or a nudge the
+executor asks for 50 Hz ticks itself (``ExecutorParams.fine_period_s``), so stops and turns
+are decided as at 50 Hz while the loop wakes 10 times a second when it only cruises: the
+runner's CPU follows its wake-ups. The price: with ``ranging.schedule: tick`` that is also
+10 ranges/s while cruising (README, Benchmarks: the figures at 10 and 50 Hz)."""
+
+
 @dataclass(frozen=True, slots=True)
 class RoverConfig:
     """Everything the runner needs; see the module docstring for the file form."""
@@ -187,7 +198,7 @@ class RoverConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     motors: MotorsConfig = field(default_factory=MotorsConfig)
     log: LogConfig = field(default_factory=LogConfig)
-    control_hz: float = 50.0
+    control_hz: float = DEFAULT_CONTROL_HZ
     source: str | None = None
 
     def budget_bytes_s(self) -> float:

@@ -21,6 +21,8 @@ Contract for a loop:
 * every control period: read the ports, ``poll_devices(now_s)`` and write at once (with
   ``schedule: tick`` that is when the next range request goes out), then ``tick(now_s)``,
   ``take_writes()`` and apply ``wheels``;
+* tick also at ``next_tick_s()`` when that comes before the next control period (the
+  executor near a decision asks for ``ExecutorParams.fine_period_s`` ticks);
 * wake up no later than ``next_deadline_s()`` (device timeouts);
 * ``motor_watchdog_tripped(now_s)`` if the motor driver's watchdog cut the motors;
 * ``host_connected(now_s)`` when a served host port accepts a client (a heartbeat at once);
@@ -110,7 +112,8 @@ class RoverCore:
         self.rcm = RcmSession(site.anchor_ids, site.rover_radio_id, pii=r.pii,
                               antenna_mode=r.antenna_mode, baud=config.rcm.baud,
                               check_node_id=r.check_node_id,
-                              request_timeout_s=r.request_timeout_s, schedule=r.schedule)
+                              request_timeout_s=self._request_timeout_s(config),
+                              schedule=r.schedule)
         self.imu = ImuSession(rate_hz=config.imu.rate_hz, baud=config.imu.baud)
         x = config.xbee
         radio = make_radio_adapter(x.api_mode, x.family, x.dest_addr)
@@ -142,6 +145,14 @@ class RoverCore:
         self.now_s = start_s
         self._last_status: tuple[RunState, int] | None = None
         self._polled_s = -math.inf  # time of the last poll_devices
+
+    @staticmethod
+    def _request_timeout_s(config: RoverConfig) -> float:
+        """With ``schedule: tick`` a reply is read at the next tick: never give it up first."""
+        r = config.ranging
+        if r.schedule == "tick":
+            return max(r.request_timeout_s, 1.5 / config.control_hz)
+        return r.request_timeout_s
 
     # -- ports -------------------------------------------------------------------------------
     def port_opened(self, port: str, now_s: float) -> None:
@@ -241,6 +252,12 @@ class RoverCore:
     @property
     def wheels(self) -> WheelCommand:
         return STOP if self.closed else self.nav.wheels
+
+    def next_tick_s(self) -> float:
+        """When the executor wants its next control tick, sooner than the control rate
+        would give it (a stop, a turn's end, a settle; ``math.inf``: not sooner). A loop
+        ticks at the earlier of this and its own next tick."""
+        return self.nav.executor.next_update_s()
 
     def next_deadline_s(self) -> float | None:
         times = [t for t in (self.rcm.next_deadline_s(), self.imu.next_deadline_s())

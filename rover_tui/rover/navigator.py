@@ -166,7 +166,6 @@ class Navigator:
         self.last_position_t_s: float | None = None
         self.last_imu_t_s: float | None = None
         self.last_yaw_rad: float | None = None
-        self._yaw_new = False
         self.estimate: Estimate | None = None
         self.wheels: WheelCommand = STOP
         self.output: ExecutorOutput | None = None
@@ -181,7 +180,7 @@ class Navigator:
             self.log.imu(t_s, yaw_rad, packet_counter)
         self.last_imu_t_s = t_s
         self.last_yaw_rad = yaw_rad
-        self._yaw_new = True
+        self.executor.on_imu(t_s, yaw_rad)  # every sample: the yaw filter runs at the IMU rate
         if self.ekf is not None:
             self.ekf.add_imu_yaw(t_s, yaw_rad)
 
@@ -315,9 +314,7 @@ class Navigator:
                 est = self.ekf.estimate(t_s)
         elif self.thesis is not None and self.thesis.tracker.fixes:
             est = self.thesis.estimate(t_s)
-        yaw = self.last_yaw_rad if self._yaw_new else None
-        self._yaw_new = False
-        out = self.executor.update(t_s, est, yaw,
+        out = self.executor.update(t_s, est, None,
                                    SensorHealth(self.last_position_t_s, self.last_imu_t_s))
         if self.ekf is not None:
             self.ekf.set_wheels(t_s, out.command)

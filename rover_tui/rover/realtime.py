@@ -6,7 +6,8 @@ clock) and a ``MotorDriver``. One thread, no busy waiting, and as few wake-ups a
 ranging schedule allows, because on a small ARM (and on a VM) every wake-up costs more
 than the work it does: the caches are cold after a sleep.
 
-Every control tick (``control_hz``) the loop reads the devices without waiting (the RCM,
+Every control tick (``control_hz``, and sooner when the core's executor asks for it
+near a stop or a turn's end: ``RoverCore.next_tick_s``) the loop reads the devices without waiting (the RCM,
 the IMU, whose samples carry their own time, and a host link without a descriptor; one
 with a descriptor is read whenever it has bytes), lets the RCM session
 send its next request (written at once: its send time is the range's time base), ticks
@@ -42,6 +43,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from rover_tui.link.transport import LinkState, PolledLink
+from rover_tui.rover.config import DEFAULT_CONTROL_HZ
 from rover_tui.rover.core import RoverCore
 from rover_tui.rover.motors import MotorDriver
 
@@ -116,7 +118,7 @@ class RealtimeLoop:
     """See the module docstring. ``ports``: "rcm", "imu" (PolledLinks), "host"."""
 
     def __init__(self, core: RoverCore, ports: Mapping[str, Any], motors: MotorDriver, *,
-                 control_hz: float = 50.0, clock: Callable[[], float] = time.monotonic,
+                 control_hz: float = DEFAULT_CONTROL_HZ, clock: Callable[[], float] = time.monotonic,
                  poll_s: float = 0.005, select_fn: Callable[..., Any] = select.select,
                  sleep_fn: Callable[[float], None] = time.sleep) -> None:
         self.core = core
@@ -207,13 +209,16 @@ class RealtimeLoop:
                 for port in others:
                     port.service()
                 self._write()
-                if now >= next_tick:
+                wanted = core.next_tick_s()  # the executor near a decision: sooner
+                if now >= next_tick or now >= wanted:
                     self._tick(now)
-                    next_tick += self.period_s
-                    if next_tick <= now:  # late (a stall): restart the grid, no catch-up burst
-                        self.late_ticks += 1
-                        next_tick = now + self.period_s
+                    if now >= next_tick:
+                        next_tick += self.period_s
+                        if next_tick <= now:  # late (a stall): restart the grid, no burst
+                            self.late_ticks += 1
+                            next_tick = now + self.period_s
                     continue
+                waits.append(wanted)
                 deadline = core.next_deadline_s()
                 if deadline is not None:
                     waits.append(deadline)

@@ -4,7 +4,7 @@ This module owns the simulated counterpart of ``RealtimeLoop``. It drives the sa
 ``RoverCore`` with the same ``link.transport.PolledLink`` ports (opened through
 ``SimRig.open_port``, so an unplugged simulated cable is lost and re-opened exactly like a
 USB adapter), but time is the rig's ``VirtualClock``: each step jumps to the earliest of
-the next control tick, the core's next device timeout, a port's reconnect time and, with
+the next control tick (or the sooner one the executor asks for, ``RoverCore.next_tick_s``), the core's next device timeout, a port's reconnect time and, with
 ``ranging.schedule: reply``, the RCM's next complete frame (not before its RANGE_INFO can
 be in, as the realtime loop does). There it advances the world (``SimRig.advance_to``),
 reads what arrived (at a tick every port, as the realtime loop does: the IMU's samples
@@ -29,6 +29,7 @@ from collections.abc import Callable
 from typing import Any
 
 from rover_tui.link.transport import LinkState, PolledLink
+from rover_tui.rover.config import DEFAULT_CONTROL_HZ
 from rover_tui.rover.core import RoverCore
 from rover_tui.rover.motors import SimDriver
 from rover_tui.rover.selfhost import MissionClient
@@ -38,7 +39,7 @@ class SimLoop:
     """See the module docstring."""
 
     def __init__(self, core: RoverCore, rig: Any, motors: SimDriver, *,
-                 control_hz: float = 50.0, client: MissionClient | None = None,
+                 control_hz: float = DEFAULT_CONTROL_HZ, client: MissionClient | None = None,
                  host_port: Any = None, speed: float | None = None, truth_hz: float = 10.0,
                  wall_clock: Callable[[], float] = time.monotonic) -> None:
         self.core = core
@@ -90,7 +91,7 @@ class SimLoop:
                 self.links[name].write(data)
 
     def _next_event_s(self, now_s: float) -> float:
-        t = self._next_tick_s
+        t = min(self._next_tick_s, self.core.next_tick_s())
         deadline = self.core.next_deadline_s()
         if deadline is not None and deadline < t:
             t = deadline
@@ -177,7 +178,7 @@ class SimLoop:
                     self._tripped = True
                     self.watchdog_trips += 1
                     core.motor_watchdog_tripped(t)
-                is_tick = t >= self._next_tick_s
+                is_tick = t >= self._next_tick_s or t >= core.next_tick_s()
                 if is_tick or (self._on_reply and t >= core.rcm.quiet_until_s()):
                     data = self.links["rcm"].read_available()
                     if data:
@@ -226,9 +227,10 @@ class SimLoop:
             self._tripped = False
             core.motor_watchdog_cleared(t)
         self.ticks += 1
-        self._next_tick_s += self.period_s
-        if self._next_tick_s <= t:
-            self._next_tick_s = t + self.period_s
+        if t >= self._next_tick_s:  # a grid tick (not only one the executor asked for)
+            self._next_tick_s += self.period_s
+            if self._next_tick_s <= t:
+                self._next_tick_s = t + self.period_s
         if core.log is not None and t >= self._next_truth_s:
             pose = self.rig.world.pose_at_now()
             core.log.record("truth", t, x=pose.x_m, y=pose.y_m, h=pose.heading_rad)

@@ -420,3 +420,69 @@ def test_the_same_inputs_give_the_same_outputs() -> None:
         return [(o.command.left_pct, o.command.right_pct, o.state) for o in b.run(2.0)]
 
     assert trace() == trace()
+
+
+# --- when the executor asks for its next update ----------------------------------------
+def test_no_early_update_is_asked_for_unless_running_or_while_cruising() -> None:
+    assert bench_in(S.IDLE).ex.next_update_s() == math.inf
+    b = moving_forward()  # at x = 0, 50 cm from the target: cruising
+    assert b.ex.next_update_s() == math.inf
+    b.cmd(C.PAUSE)
+    assert b.ex.next_update_s() == math.inf
+
+
+def test_close_to_a_forward_stop_it_asks_for_fine_updates_then_for_the_settle_end() -> None:
+    b = moving_forward()
+    p = b.ex.params
+    b.x, b.vx = 0.45, 0.07  # 5 cm to go: more than (0.25 s + the stop lag) at 7 cm/s
+    b.step()
+    assert b.ex.next_update_s() == math.inf
+    b.x = 0.5 - 0.07 * (p.fine_horizon_s + b.ex.control.stop_lag_s) + 0.001
+    b.step()
+    assert b.ex.next_update_s() == pytest.approx(b.t + p.fine_period_s)
+    b.x = 0.499  # within the stop lag: STOP, then the settle
+    out = b.step()
+    assert out.command == STOP
+    assert b.ex.next_update_s() == pytest.approx(b.t + p.stop_settle_s)
+
+
+def test_a_wait_asks_for_its_end_and_the_loop_is_never_asked_for_now() -> None:
+    b = bench_in(S.IDLE)
+    plan = make_plan("  - wait: 3\n")
+    b.load(plan)
+    b.cmd(C.START, plan[1])
+    start = b.t
+    b.step()
+    assert b.ex.next_update_s() == pytest.approx(start + 3.0)
+    b.t = start + 3.0 - DT  # the next step lands exactly on the end: rounding must not
+    b.step()  # make it ask for that same time again
+    assert b.ex.next_update_s() > b.t
+
+
+def test_a_turn_asks_for_fine_updates_near_its_end_and_for_its_settle_judgement() -> None:
+    b = bench_in(S.IDLE)
+    b.load(TURN_PLAN)
+    b.cmd(C.START, TURN_PLAN[1])
+    b.step()
+    assert b.ex.next_update_s() == math.inf  # 90 deg to go
+    rate = math.radians(30.0)
+    while True:  # the scripted rover turns at 30 deg/s
+        b.yaw += rate * DT
+        out = b.step()
+        if out.command == STOP:
+            break
+        diag = out.turn
+        assert diag is not None
+        near = abs(diag.remaining_rad) <= math.radians(0.5) + abs(diag.rate_rad_s) * 0.35
+        want = b.t + b.ex.params.fine_period_s if near else math.inf
+        assert b.ex.next_update_s() == pytest.approx(want)
+    assert b.ex.next_update_s() == pytest.approx(b.t + b.ex.control.turn_settle_s)
+
+
+def test_the_yaw_filter_takes_imu_samples_at_its_50_hz_whatever_the_imu_rate() -> None:
+    ex = MissionExecutor()
+    for k in range(10):  # 100 Hz
+        ex.on_imu(k * 0.01, 0.001 * k)
+    snap = ex._yaw.state
+    assert snap is not None and snap.t_s == pytest.approx(0.08)  # 0, .02, ... .08 taken
+    assert snap.raw_rad == pytest.approx(0.008)

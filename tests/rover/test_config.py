@@ -97,7 +97,7 @@ def test_unreadable_and_invalid_files() -> None:
 
 def test_the_ranging_schedule_and_the_filter_engine() -> None:
     c = RoverConfig()
-    assert (c.ranging.schedule, c.filter.engine, c.control_hz) == ("tick", "float", 50.0)
+    assert (c.ranging.schedule, c.filter.engine, c.control_hz) == ("tick", "float", 10.0)
     c2 = parse_config("ranging: {schedule: reply}\nfilter: {engine: filterpy}\n")
     assert (c2.ranging.schedule, c2.filter.engine) == ("reply", "filterpy")
     with pytest.raises(ConfigError) as exc:

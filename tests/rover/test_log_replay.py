@@ -35,7 +35,10 @@ def test_the_log_holds_every_kind_of_record(square_log: Path) -> None:
     ticks = list(log.of_kind("tick"))
     imu = list(log.of_kind("imu"))
     duration = ticks[-1]["t"] - ticks[0]["t"]
-    assert len(ticks) / duration == pytest.approx(50, rel=0.02)
+    # a 10 Hz control rate, plus the executor's 50 Hz ticks close to each stop and turn
+    assert 10.0 < len(ticks) / duration < 20.0
+    fine = sum(1 for a, b in zip(ticks, ticks[1:]) if b["t"] - a["t"] < 0.05)
+    assert fine > 100
     assert len(imu) / duration == pytest.approx(100, rel=0.02)
     assert log.records[-1]["k"] == "end"
 
@@ -43,7 +46,7 @@ def test_the_log_holds_every_kind_of_record(square_log: Path) -> None:
 def test_replay_reproduces_the_logged_estimates_exactly(square_log: Path) -> None:
     rep = replay(square_log)
     assert rep.exact, rep.as_dict()
-    assert rep.ticks > 4000 and rep.ranges > 4000 and rep.final_state == "COMPLETED"
+    assert rep.ticks > 800 and rep.ranges > 800 and rep.final_state == "COMPLETED"
     assert rep.replay_truth_rmse_m is not None and rep.replay_truth_rmse_m < 0.02
     assert rep.replay_truth_rmse_m == pytest.approx(rep.logged_truth_rmse_m, abs=1e-5)  # rounding
 

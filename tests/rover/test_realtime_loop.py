@@ -63,9 +63,21 @@ def build(name: str, sim: SimConfig | None = None, rover: RoverConfig | None = N
 
 def test_the_realtime_loop_flies_a_mission() -> None:
     loop, client, rig, core = build("straight-3m")
+    times: list[float] = []
+    tick = loop._tick
+
+    def timed(now: float) -> None:
+        times.append(now)
+        tick(now)
+
+    loop._tick = timed  # type: ignore[method-assign]
     loop.run(until=lambda: client.finished or rig.now_s > 120.0)
     assert client.status == "completed", client.log
-    assert 45 <= loop.ticks / rig.now_s <= 51  # the 50 Hz control grid
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    cruising = sum(1 for g in gaps if g > 0.09)
+    fine = sum(1 for g in gaps if g < 0.025)  # the executor's 50 Hz close to the stop
+    assert cruising > 0.8 * len(gaps) and fine >= 5
+    assert 10 <= loop.ticks / rig.now_s <= 14  # the 10 Hz control grid, and the fine ticks
     assert loop.late_ticks == 0
     assert core.closed and rig.motors.last_command.is_stop  # run() always stops the motors
     assert core.rcm.stats.lost_replies == 0 and core.imu.stats.lost_samples == 0

@@ -88,7 +88,9 @@ class LinkConfig:
     """Hex key file (``openssl rand -hex 32``), readable by the runner only."""
     rover_id: int = 3
     telemetry_hz: float = 10.0
-    """Telemetry frames per second (``link.telemetry_hz`` at run time; 0 stops them)."""
+    """Telemetry frames per second (``link.telemetry_hz`` at run time; 0 stops them). Sent
+    at control ticks; set faster than ``control_hz`` the loop ticks that often for it
+    (CPU: see README, Benchmarks)."""
     ranges_hz: float = 5.0
     """RangeBatch frames per second, two anchors each, round-robin (``link.ranges_hz``)."""
     budget_bytes_s: float | None = None

@@ -145,6 +145,7 @@ class RoverCore:
         self.now_s = start_s
         self._last_status: tuple[RunState, int] | None = None
         self._polled_s = -math.inf  # time of the last poll_devices
+        self._last_tick_s = -math.inf
 
     @staticmethod
     def _request_timeout_s(config: RoverConfig) -> float:
@@ -254,10 +255,20 @@ class RoverCore:
         return STOP if self.closed else self.nav.wheels
 
     def next_tick_s(self) -> float:
-        """When the executor wants its next control tick, sooner than the control rate
-        would give it (a stop, a turn's end, a settle; ``math.inf``: not sooner). A loop
-        ticks at the earlier of this and its own next tick."""
-        return self.nav.executor.next_update_s()
+        """When the next control tick is wanted sooner than the control rate would give it:
+        by the executor (a stop, a turn's end, a settle) or by a stream the operator set
+        faster than the control rate (``link.telemetry_hz`` / ``ranges_hz``, sent at
+        ticks). ``math.inf``: not sooner. A loop ticks at the earlier of this and its own
+        next tick."""
+        t = self.nav.executor.next_update_s()
+        sched = self.host.scheduler
+        stream = sched.next_due_s(self.config.control_hz)
+        if stream < t:
+            # Not before one period of the faster stream after the last tick: a frame
+            # held back by the byte budget must not turn the loop into a busy one.
+            fastest = max(sched.telemetry_hz, sched.ranges_hz)
+            t = max(stream, self._last_tick_s + 1.0 / fastest)
+        return t
 
     def next_deadline_s(self) -> float | None:
         times = [t for t in (self.rcm.next_deadline_s(), self.imu.next_deadline_s())
@@ -267,6 +278,7 @@ class RoverCore:
     # -- control cycle -----------------------------------------------------------------------
     def tick(self, now_s: float) -> WheelCommand:
         self.now_s = max(self.now_s, now_s)
+        self._last_tick_s = now_s
         if self._polled_s != now_s:
             self.rcm.poll(now_s)
             self.rcm.tick(now_s)

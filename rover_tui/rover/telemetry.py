@@ -174,6 +174,16 @@ class StreamScheduler:
         self._next_telemetry_s = nxt if nxt > now_s else now_s + period
         return True
 
+    def next_due_s(self, faster_than_hz: float) -> float:
+        """The earliest time a stream running faster than ``faster_than_hz`` is due again
+        (``math.inf``: none is): a loop ticking at that rate ticks sooner for it."""
+        t = math.inf
+        if self.telemetry_hz > faster_than_hz:
+            t = self._next_telemetry_s
+        if self.ranges_hz > faster_than_hz and self._pending:
+            t = min(t, self._next_ranges_s)
+        return t
+
     def add_range(self, anchor_id: int, report: RangeReport) -> None:
         if anchor_id not in self._pending and anchor_id not in self._order:
             self._order.append(anchor_id)

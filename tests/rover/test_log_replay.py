@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -37,7 +38,7 @@ def test_the_log_holds_every_kind_of_record(square_log: Path) -> None:
     duration = ticks[-1]["t"] - ticks[0]["t"]
     # a 10 Hz control rate, plus the executor's 50 Hz ticks close to each stop and turn
     assert 10.0 < len(ticks) / duration < 20.0
-    fine = sum(1 for a, b in zip(ticks, ticks[1:]) if b["t"] - a["t"] < 0.05)
+    fine = sum(1 for a, b in itertools.pairwise(ticks) if b["t"] - a["t"] < 0.05)
     assert fine > 100
     assert len(imu) / duration == pytest.approx(100, rel=0.02)
     assert log.records[-1]["k"] == "end"

@@ -136,8 +136,10 @@ def test_sim_and_null_drivers_apply_the_same_rule() -> None:
 
 def test_a_stalled_control_loop_trips_the_simulated_watchdog() -> None:
     # A 2 Hz "control loop" leaves 0.5 s between motor updates: the rule cuts the motors
-    # 0.2 s after each one, on the virtual clock, and the operator is told.
-    rover = dataclasses.replace(RoverConfig(), control_hz=2.0)
+    # 0.2 s after each one, on the virtual clock, and the operator is told. (The streams
+    # slower still: faster than the control rate they would get ticks of their own.)
+    slow_link = dataclasses.replace(RoverConfig().link, telemetry_hz=1.0, ranges_hz=1.0)
+    rover = dataclasses.replace(RoverConfig(), control_hz=2.0, link=slow_link)
     run, _s = run_mission("straight-3m", 1, rover=rover, until_s=20.0)
     assert run.loop.watchdog_trips > 5
     assert run.client is not None

@@ -8,6 +8,7 @@ as it would ``loop://``). So the very loop that runs on the BeagleBone flies a m
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 
 from rover_tui.link.transport import PolledLink
@@ -73,7 +74,7 @@ def test_the_realtime_loop_flies_a_mission() -> None:
     loop._tick = timed  # type: ignore[method-assign]
     loop.run(until=lambda: client.finished or rig.now_s > 120.0)
     assert client.status == "completed", client.log
-    gaps = [b - a for a, b in zip(times, times[1:])]
+    gaps = [b - a for a, b in itertools.pairwise(times)]
     cruising = sum(1 for g in gaps if g > 0.09)
     fine = sum(1 for g in gaps if g < 0.025)  # the executor's 50 Hz close to the stop
     assert cruising > 0.8 * len(gaps) and fine >= 5
@@ -182,3 +183,22 @@ def test_fast_port_io_goes_to_the_descriptor_and_falls_back_on_trouble() -> None
     assert _FastPort(q).read() == b"" and q.slow_reads == 1
     for fd in (blocking_r, blocking_w, q.w):
         os.close(fd)
+
+
+def test_a_stream_set_faster_than_the_control_rate_gets_its_own_ticks() -> None:
+    fast = dataclasses.replace(RoverConfig(), link=dataclasses.replace(
+        RoverConfig().link, telemetry_hz=40.0))
+    loop, _client, rig, core = build("straight-3m", rover=fast)
+    loop.run(until=lambda: rig.now_s > 8.0)
+    assert 38 <= loop.ticks / rig.now_s <= 46  # the stream's 40 Hz, not the 10 Hz grid
+    sent = core.host.scheduler.sent_bytes
+    assert sent / rig.now_s > 0.8 * 40 * 85  # ~40 telemetry frames a second went out
+
+
+def test_a_stream_held_back_by_the_byte_budget_does_not_make_the_loop_busy() -> None:
+    starved = dataclasses.replace(RoverConfig(), link=dataclasses.replace(
+        RoverConfig().link, telemetry_hz=40.0, budget_bytes_s=200.0))  # ~2 frames/s fit
+    loop, _client, rig, core = build("straight-3m", rover=starved)
+    loop.run(until=lambda: rig.now_s > 8.0)
+    assert loop.ticks / rig.now_s <= 46 and loop.wakeups / rig.now_s < 400
+    assert core.host.scheduler.skipped_telemetry > 0

@@ -22,7 +22,8 @@ Integration is piecewise exact: the state is a list of checkpoints, each with it
 constant targets and slip. From a checkpoint the heading and the distance travelled are
 closed-form (sums of exponentials); the position uses the chord of the arc, which is exact
 once the motors have settled (|s - u| < 1 um/s, then snapped) and good to O(dt^3) during a
-transient, when checkpoints are at most ``max_step_s`` apart. Checkpoints fall at command
+transient, when checkpoints are at most ``max_step_s`` apart (20 ms: within ~1 um of a 0.5 ms
+integration over 30 s of 10 Hz commands, tests/sim/test_world.py). Checkpoints fall at command
 times, slip boundaries and (during transients) every ``max_step_s`` after a checkpoint, so
 the trajectory does not depend on how often the world is asked about it. A short history
 (``history_s``) lets a device sample the truth at a conversation or sample time that is
@@ -92,7 +93,7 @@ class SimWorld:
         start: Pose2D,
         clock: VirtualClock,
         *,
-        max_step_s: float = 0.005,
+        max_step_s: float = 0.02,
         history_s: float = 5.0,
     ) -> None:
         self.site = site

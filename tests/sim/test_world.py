@@ -164,3 +164,31 @@ def test_history_and_never_rewinding() -> None:
     assert w.now_s == clock.now_s
     assert w.velocity_m_s[0] != 0.0 and len(w.acceleration_m_s2) == 2
     assert w.heading_rad == w.pose_at_now().heading_rad
+
+
+def test_the_default_checkpoint_step_matches_a_fine_integration_within_microns() -> None:
+    # A command every 0.1 s (a 10 Hz loop keeps the motors in a transient all the time):
+    # driving with corrections, turning in place, stops and creeping. The default step
+    # must stay within 10 um / 1 arcsec of a 0.5 ms reference (measured: ~1 um).
+    def trajectory(step_s: float) -> list[tuple[float, float, float]]:
+        clock = VirtualClock()
+        w = SimWorld(DEFAULT_SITE, SimConfig(seed=1), Pose2D(0.0, 1.0, 0.0), clock,
+                     max_step_s=step_s)
+        out = []
+        for k in range(300):
+            phase = (k // 50) % 3
+            wiggle = 5.0 * math.sin(0.7 * k)
+            cmd = (WheelCommand(70 + wiggle, 50 - wiggle) if phase == 0 else
+                   WheelCommand(-60, 45) if phase == 1 else
+                   STOP if k % 50 < 25 else WheelCommand(50 + 3 * wiggle, 36))
+            clock.advance_to(0.1 * k)
+            w.set_wheels(cmd)
+            for j in range(10):
+                s = w.truth_at(0.1 * k + 0.01 * j)
+                out.append((s.x_m, s.y_m, s.heading_rad))
+        return out
+
+    ref = trajectory(0.0005)
+    got = trajectory(SimWorld.__init__.__kwdefaults__["max_step_s"])
+    assert max(math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(ref, got)) < 10e-6
+    assert max(abs(a[2] - b[2]) for a, b in zip(ref, got)) < math.radians(1 / 3600)

@@ -25,7 +25,7 @@ ranging:
   policy: default          # default (PRM, EKF) | strict | thesis (FRE, 6-average) | legacy-firmware
   pii: 5                   # the thesis's choice: 8.5 ms conversations
   antenna_mode: 0          # 0 A, 1 B, 2 TX A / RX B, 3 TX B / RX A, + 0x80 toggle
-  request_timeout_s: 0.1   # give up a RANGE_INFO after this
+  request_timeout_s: 0.1   # give up a RANGE_INFO after this (tick: at least 1.5 ticks)
   check_node_id: true      # the radio must be the site's rover radio
   # When the next range request goes out; the range rate against the runner's CPU:
   #   tick  - one request per control tick, read at the next one: control_hz ranges/s
@@ -34,11 +34,10 @@ ranging:
   #   reply - a request as soon as each RANGE_INFO is in: the radio's full rate (~66/s at
   #           PII 5, 115200 baud: ~15 ms per exchange), one more wake-up per range.
   # Measured on the dev VM (2 vCPU, CPython 3.11; bench/missions.py Part 2, devices on ptys,
-  # 50 Hz control, PII 5, IMU 100 Hz, log on): tick 3.3-3.7 % of a core, reply 4.4-4.5 %.
-  # With tick, Part 1 (20 seeds x 5 missions): stop error median / p95 0.40 / 1.09 cm,
-  # turns p95 0.89 deg. An empty 50 Hz select loop already costs 0.4-0.6 % of a core here
-  # (bench/missions.py --variants), so the wake-up count and the code run per wake decide
-  # the figure.
+  # control_hz 10, PII 5, IMU 100 Hz, log on): tick 1.55 % of a core (10.5 ranges/s on a
+  # straight leg), reply 3.85 % (62 ranges/s). With tick, Part 1 (20 seeds x 5 missions):
+  # stop error median / p95 0.69 / 1.59 cm, turns p95 1.10 deg. The wake-up count and the
+  # code run per wake decide the figure (bench/missions.py --variants).
   schedule: tick
 
 filter:
@@ -54,7 +53,8 @@ control: {}                # nav.control.ControlParams overrides, e.g. {left_bas
 executor: {}               # nav.executor.ExecutorParams overrides
 
 safety:
-  watchdog_s: 0.2          # no motor update for this long: motors off (thread)
+  watchdog_s: 0.2          # no motor update for this long: motors off (thread); two
+                           # ticks of the 10 Hz loop
   on_link_lost: continue   # continue | pause (PAUSE a running mission when the link drops)
 
 motors:

@@ -34,7 +34,8 @@ shared machine are noisy, so CPU time (not wall time) is what is compared.
 
 ``--variants`` (diagnosis, no bars): the CPU of an empty 50 Hz ``select`` loop in this
 interpreter (the floor under any Python loop at that rate), then Part 2's runner at
-control 10, 20 and 50 Hz and with the IMU at 100 and 50 Hz, in alternating rounds (a VM's
+control 10, 20 and 50 Hz, with the IMU at 100 and 50 Hz, and idle (no mission; with and
+without the telemetry and range streams), in alternating rounds (a VM's
 run-to-run noise is ~20 %: compare medians of alternating runs, never one pair).
 """
 
@@ -52,6 +53,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -179,8 +181,8 @@ def mission_text(seconds: float, turns: bool = False) -> str:
 class Operator:
     """This process as the operator's TUI, on a pty (the runner's XBee)."""
 
-    def __init__(self, port: PtyHostPort, plan: bytes) -> None:
-        self.port, self.plan = port, plan
+    def __init__(self, port: PtyHostPort, plan: bytes, upload: bool = True) -> None:
+        self.port, self.plan, self.upload = port, plan, upload
         self.ep = HostEndpoint(load_key_file(KEY_FILE), counter_offset=1024)
         self.t0 = time.monotonic()
         self.phase = "wait"
@@ -214,7 +216,7 @@ class Operator:
                     self.phase, self.started_s = "running", time.monotonic()
                 else:
                     self.phase = "uploaded"
-        if self.phase == "wait" and self.ep.ready:
+        if self.phase == "wait" and self.ep.ready and self.upload:
             self.ep.upload(self.plan, now)
             self.phase = "uploading"
         for frame in self.ep.outgoing():
@@ -223,11 +225,14 @@ class Operator:
 
 def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                        extra_config: str = "", imu_rate_hz: int = 100,
-                       turns: bool = False) -> dict[str, float]:
+                       turns: bool = False, idle: bool = False,
+                       link_extra: str = "") -> dict[str, float]:
     """The runner alone (hardware mode) against the pty bridge in another process.
     ``runner_prefix``: interpreter options for the runner (e.g. ``-m cProfile -o F``);
     ``extra_config``: more rover config YAML (e.g. ``control_hz: 20``); ``turns``: a
-    small square instead of one straight leg (turns and stops: more fine ticks)."""
+    small square instead of one straight leg (turns and stops: more fine ticks);
+    ``idle``: no mission, ``seconds`` of the runner waiting with its devices streaming
+    and the host connected; ``link_extra``: more ``link:`` keys (``, telemetry_hz: 0``)."""
     plan = encode_plan(parse_mission(mission_text(seconds, turns)))
     with tempfile.TemporaryDirectory(prefix="rover-bench-") as tmp:
         d = Path(tmp)
@@ -249,18 +254,24 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
             f"devices:\n  rcm: {{url: {paths['rcm']}}}\n"
             f"  imu: {{url: {paths['imu']}, rate_hz: {imu_rate_hz}}}\n"
             f"  xbee: {{url: {host.path}}}\n"
-            f"link: {{key_file: {KEY_FILE}}}\nmotors: {{sysfs_root: {paths['sysfs']}}}\n"
+            f"link: {{key_file: {KEY_FILE}{link_extra}}}\n"
+            f"motors: {{sysfs_root: {paths['sysfs']}}}\n"
             f"log: {{path: {d / 'run.jsonl'}}}\n{extra_config}")
         t_spawn = time.monotonic()
         runner = subprocess.Popen([sys.executable, *(runner_prefix or ("-m", "rover_tui.rover.cli")),
                                    "--config", str(cfg)], cwd=ROOT, stdout=subprocess.DEVNULL)
-        op = Operator(host, plan)
+        op = Operator(host, plan, upload=not idle)
         cpu0 = wall0 = math.nan
         started_t: float | None = None
         try:
             deadline = time.monotonic() + seconds + 60
             while op.phase != "done" and time.monotonic() < deadline:
                 op.step(0.02)
+                if idle and op.first_heartbeat_s is not None:
+                    if math.isnan(cpu0) and time.monotonic() > op.first_heartbeat_s + 2.0:
+                        cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
+                    if time.monotonic() > wall0 + seconds:
+                        break
                 if op.phase == "running" and math.isnan(cpu0):
                     cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
             cpu1, wall1 = proc_cpu_s(runner.pid), time.monotonic()
@@ -320,15 +331,20 @@ def idle_loop_cpu_pct(seconds: float = 10.0, hz: float = 50.0) -> float:
 def variants(seconds: float = 12.0, rounds: int = 3) -> int:
     print(machine())
     print(f"\nempty 50 Hz select loop: {idle_loop_cpu_pct():.2f} % of one core")
-    cases = {"control 10 Hz, IMU 100 Hz": ("", 100), "control 20 Hz, IMU 100 Hz":
-             ("control_hz: 20\n", 100), "control 50 Hz, IMU 100 Hz": ("control_hz: 50\n", 100),
-             "control 10 Hz, IMU 50 Hz": ("", 50)}
+    cases: dict[str, dict[str, Any]] = {
+        "control 10 Hz, IMU 100 Hz": {},
+        "control 20 Hz, IMU 100 Hz": {"extra_config": "control_hz: 20\n"},
+        "control 50 Hz, IMU 100 Hz": {"extra_config": "control_hz: 50\n"},
+        "control 10 Hz, IMU 50 Hz": {"imu_rate_hz": 50},
+        "idle (no mission)": {"idle": True},
+        "idle, no telemetry/ranges": {"idle": True,
+                                      "link_extra": ", telemetry_hz: 0, ranges_hz: 0"},
+    }
     got: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(rounds):
-        for name, (extra, imu_hz) in cases.items():
-            got[name].append(split_process_cost(seconds, extra_config=extra,
-                                                imu_rate_hz=imu_hz)["cpu_pct"])
-    print(f"runner alone, ~{seconds:.0f} s mission, {rounds} alternating rounds "
+        for name, kw in cases.items():
+            got[name].append(split_process_cost(seconds, **kw)["cpu_pct"])
+    print(f"runner alone, ~{seconds:.0f} s mission (or idle), {rounds} alternating rounds "
           "(% of one core):")
     for name, values in got.items():
         runs = ", ".join(f"{v:.2f}" for v in values)

@@ -6,8 +6,10 @@ until the position is reached, turn turns with the IMU) made safe and observable
 - States are ``nav.types.RunState`` (the numbers are on the wire). Operator commands go
   through ``command`` and are accepted or refused with a reason; every transition emits
   an ``ExecutorEvent``. E-stop is accepted in every state and latched until RESET.
-- ``update`` is called every control cycle (~50 Hz) with the latest estimate, IMU yaw and
-  sensor health. The command is STOP in every state but RUNNING, and STOP on the same
+- ``update`` is called every control cycle (10 Hz in the runner, and sooner when
+  ``next_update_s`` asks: every 20 ms close to a stop, a turn's end or a nudge) with the
+  latest estimate and sensor health; IMU yaw samples come through ``on_imu`` as they are
+  read (or as ``update``'s ``imu_yaw_rad``). The command is STOP in every state but RUNNING, and STOP on the same
   update that a fault is found: no valid position for ``position_timeout_s`` (forward legs),
   IMU silent for ``imu_timeout_s`` (forward and turn legs), a step over its timeout, an
   overshoot past ``max_overshoot_m`` or a rover more than ``max_cross_track_m`` off its line.
@@ -340,11 +342,11 @@ class MissionExecutor:
 
     def next_update_s(self) -> float:
         """When this executor next needs an ``update`` to decide on time (``math.inf``:
-        the loop's own control rate is enough). Close to a decision (the last
-        ``fine_horizon_s`` of a forward leg, a turn's slow-down, creep and nudges) it asks
-        for ``fine_period_s``; a settle or a wait asks for its end. So the accuracy of
-        stops and turns does not depend on the control rate, and the loop can run slowly
-        while it only cruises (the runner's CPU follows its wake-ups)."""
+        the loop's own control rate is enough). Close to a decision (``fine_horizon_s``
+        before a forward leg's stop point or a turn's, and during a nudge) it asks for
+        ``fine_period_s``; a settle or a wait asks for its end. So stops and turns are
+        decided every 20 ms whatever the control rate, and the loop can run slowly while
+        it only cruises (the runner's CPU follows its wake-ups)."""
         return self._wake_s if self._state is RunState.RUNNING else math.inf
 
     def _plan_wake(self, t_s: float) -> float:

@@ -71,6 +71,7 @@ from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.nav.types import OperatorCommand, RunState
 from rover_tui.rover.config import RoverConfig
 from rover_tui.rover.hostports import PtyHostPort
+from rover_tui.rover.runlog import read_log
 from rover_tui.rover.simrun import build, summary
 from rover_tui.sim.config import SimConfig
 
@@ -170,6 +171,22 @@ def proc_hwm_mb(pid: int) -> float:
     return math.nan
 
 
+def log_rates(path: Path, span_s: float) -> tuple[float, float]:
+    """Ranges and control ticks per second in the ``span_s`` after the run log's START
+    (NaN without a log or a START)."""
+    if not path.exists():
+        return math.nan, math.nan
+    log = read_log(path)  # the runner is still writing: a torn last line is fine
+    start = next((r["t"] for r in log.of_kind("op") if r.get("cmd") == "START"), None)
+    if start is None:
+        return math.nan, math.nan
+
+    def rate(kind: str) -> float:
+        return sum(1 for r in log.of_kind(kind) if start <= r["t"] <= start + span_s) / span_s
+
+    return rate("rng"), rate("tick")
+
+
 def mission_text(seconds: float, turns: bool = False) -> str:
     start = "name: bench\nstart: {x_cm: -150, y_cm: 200, heading_deg: 0}\nsteps:\n"
     if turns:  # a 40 cm square, counter-clockwise: ~4 x (6 s forward + 4 s turning)
@@ -262,7 +279,6 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                                    "--config", str(cfg)], cwd=ROOT, stdout=subprocess.DEVNULL)
         op = Operator(host, plan, upload=not idle)
         cpu0 = wall0 = math.nan
-        started_t: float | None = None
         try:
             deadline = time.monotonic() + seconds + 60
             while op.phase != "done" and time.monotonic() < deadline:
@@ -276,18 +292,7 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                     cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
             cpu1, wall1 = proc_cpu_s(runner.pid), time.monotonic()
             hwm = proc_hwm_mb(runner.pid)
-            ranges = ticks = 0  # in the mission's window, from the run log
-            log_path = d / "run.jsonl"
-            for line in log_path.read_text().splitlines() if log_path.exists() else ():
-                if line.startswith(('{"k":"rng"', '{"k":"tick"')):
-                    t = float(line.split('"t":', 1)[1].split(",", 1)[0])
-                    if started_t is not None and started_t <= t <= started_t + wall1 - wall0:
-                        if line.startswith('{"k":"rng"'):
-                            ranges += 1
-                        else:
-                            ticks += 1
-                elif started_t is None and line.startswith('{"k":"op"') and '"START"' in line:
-                    started_t = float(line.split('"t":', 1)[1].split(",", 1)[0])
+            ranges_s, ticks_s = log_rates(d / "run.jsonl", wall1 - wall0)
         finally:
             runner.terminate()
             runner.wait(20)
@@ -299,7 +304,7 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
         startup = (op.first_heartbeat_s or math.nan) - t_spawn
         span = wall1 - wall0
         return {"cpu_pct": 100.0 * (cpu1 - cpu0) / span, "wall_s": span,
-                "ranges_s": ranges / span, "ticks_s": ticks / span,
+                "ranges_s": ranges_s, "ticks_s": ticks_s,
                 "startup_s": startup, "rss_mb": hwm, "completed": float(op.phase == "done"),
                 "runner_exit": float(runner.returncode)}
 

@@ -356,7 +356,7 @@ class MissionExecutor:
 
     def _wake_for(self, t_s: float) -> float:
         leg = self._leg()
-        if self._state is not RunState.RUNNING or leg is None:
+        if leg is None:  # (not running: next_update_s says inf whatever this gives)
             return math.inf
         p = self.params
         fine = t_s + p.fine_period_s
@@ -371,9 +371,7 @@ class MissionExecutor:
             return fine if diag.along_remaining_m <= horizon else math.inf
         if leg.kind is LegKind.TURN:
             turn, diag_t = self._turn, self._turn_diag
-            if turn is None or diag_t is None:
-                return fine
-            if turn.done:
+            if turn is None or diag_t is None or turn.done:
                 return fine
             since = turn.stopped_since_s
             if since is not None:

@@ -450,13 +450,15 @@ def test_a_wait_asks_for_its_end_and_the_loop_is_never_asked_for_now() -> None:
     b = bench_in(S.IDLE)
     plan = make_plan("  - wait: 3\n")
     b.load(plan)
-    b.cmd(C.START, plan[1])
-    start = b.t
+    b.t = 1.0
+    b.step()  # at 1.02, with fresh sensors: (1.02 + 3.0) - 1.02 < 3.0 in floating point
+    assert b.cmd(C.START, plan[1]).accepted
     b.step()
-    assert b.ex.next_update_s() == pytest.approx(start + 3.0)
-    b.t = start + 3.0 - DT  # the next step lands exactly on the end: rounding must not
-    b.step()  # make it ask for that same time again
-    assert b.ex.next_update_s() > b.t
+    assert b.ex.next_update_s() == pytest.approx(1.02 + 3.0)
+    end = 1.02 + 3.0  # an update at the very time it asked for: by rounding, not yet over
+    b.ex.update(end, None, None, SensorHealth(end, end))
+    assert b.ex.state is S.RUNNING
+    assert b.ex.next_update_s() > end  # never that same time again: the loop moves on
 
 
 def test_a_turn_asks_for_fine_updates_near_its_end_and_for_its_settle_judgement() -> None:
@@ -466,7 +468,7 @@ def test_a_turn_asks_for_fine_updates_near_its_end_and_for_its_settle_judgement(
     b.step()
     assert b.ex.next_update_s() == math.inf  # 90 deg to go
     rate = math.radians(30.0)
-    while True:  # the scripted rover turns at 30 deg/s
+    for _ in range(500):  # the scripted rover turns at 30 deg/s (90 deg: ~150 steps)
         b.yaw += rate * DT
         out = b.step()
         if out.command == STOP:
@@ -476,6 +478,8 @@ def test_a_turn_asks_for_fine_updates_near_its_end_and_for_its_settle_judgement(
         near = abs(diag.remaining_rad) <= math.radians(0.5) + abs(diag.rate_rad_s) * 0.35
         want = b.t + b.ex.params.fine_period_s if near else math.inf
         assert b.ex.next_update_s() == pytest.approx(want)
+    else:
+        pytest.fail("the turn never stopped")
     assert b.ex.next_update_s() == pytest.approx(b.t + b.ex.control.turn_settle_s)
 
 

@@ -141,12 +141,7 @@ class MissionFileActions(_ScreenBase):
         def open_dialog(go: bool | None = True) -> None:
             if go:
                 self.app.push_screen(
-                    OpenFileDialog(
-                        self._folder.list(),
-                        title="Open mission",
-                        folder_label=f"{self._folder.folder.name}/",
-                    ),
-                    chosen,
+                    OpenFileDialog.of_folder(self._folder, title="Open mission"), chosen
                 )
 
         if self.dirty:

@@ -168,14 +168,7 @@ class SiteScreen(EstopFirst[None]):
             if path is not None:
                 self.load_path(path)
 
-        self.app.push_screen(
-            OpenFileDialog(
-                self._folder.list(),
-                title="Load site",
-                folder_label=f"{self._folder.folder.name}/",
-            ),
-            chosen,
-        )
+        self.app.push_screen(OpenFileDialog.of_folder(self._folder, title="Load site"), chosen)
 
     # ------------------------------------------------------------------ render
     def _show_site(self) -> None:

@@ -63,6 +63,11 @@ class OpenFileDialog(EstopFirstModal[Path | None]):
         self._title = title
         self._folder_label = folder_label
 
+    @classmethod
+    def of_folder(cls, folder: YamlFolder, *, title: str) -> OpenFileDialog:
+        """The dialog over a folder's YAML files, labelled with the folder's name."""
+        return cls(folder.list(), title=title, folder_label=f"{folder.folder.name}/")
+
     def compose(self) -> ComposeResult:
         with Vertical():
             yield Label(self._title, classes="dialog-title")

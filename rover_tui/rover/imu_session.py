@@ -41,7 +41,7 @@ from rover_tui.link.xbus import (
     GoToConfigAck,
     GoToMeasurement,
     GoToMeasurementAck,
-    MtData2,
+    MtData2RowDecoder,
     OutputConfigEntry,
     Precision,
     ReqDID,
@@ -49,7 +49,6 @@ from rover_tui.link.xbus import (
     SetOutputConfigurationAck,
     WakeUp,
     WakeUpAck,
-    XbusDecoder,
     XbusMessage,
     Xdi,
     encode,
@@ -58,6 +57,9 @@ from rover_tui.rover.rcm_session import DeviceEvent
 
 STF_HZ = 10_000.0
 _STF_WRAP = 2**32
+# What a sample needs of an MTData2: the decoder hands these over as a plain tuple (then
+# the frame's length), not as an MtData2 (building that cost more than the rest).
+_SAMPLE_FIELDS = ("euler_deg", "sample_time_fine", "packet_counter", "status_word")
 
 
 class ImuState(Enum):
@@ -117,7 +119,7 @@ class ImuSession:
         self.last_sample_t_s: float | None = None
         self.last_yaw_rad: float | None = None
         self._entries = output_configuration(rate_hz)
-        self._decoder = XbusDecoder()
+        self._decoder = MtData2RowDecoder(_SAMPLE_FIELDS)
         self._out: list[bytes] = []
         self._step = ""
         self._deadline_s = 0.0
@@ -134,7 +136,7 @@ class ImuSession:
 
     # -- port ----------------------------------------------------------------------------
     def start(self, now_s: float) -> None:
-        self._decoder = XbusDecoder()
+        self._decoder = MtData2RowDecoder(_SAMPLE_FIELDS)
         self.stats.bring_ups += 1
         self.state = ImuState.CONFIGURING
         self._step = "wakeup"
@@ -166,14 +168,15 @@ class ImuSession:
     def feed(self, data: bytes, t_s: float) -> list[ImuSample]:
         samples: list[ImuSample] = []
         for item in self._decoder.feed(data):
-            if isinstance(item, MtData2):
+            if type(item) is tuple:  # an MTData2, as the _SAMPLE_FIELDS and its length
                 if self.state is ImuState.MEASURING:
-                    s = self._sample(item, t_s)
+                    euler, stf, pc, status, n_bytes = item
+                    s = self._sample(euler, stf, pc, status, n_bytes, t_s)
                     if s is not None:
                         samples.append(s)
             elif isinstance(item, BadFrame):
                 self.stats.bad_frames += 1
-            else:
+            elif not isinstance(item, tuple):
                 self._on_message(item, t_s)
         return samples
 
@@ -251,15 +254,16 @@ class ImuSession:
                                            f"MTi {dev} measuring at {self.rate_hz} Hz"))
 
     # -- samples -----------------------------------------------------------------------------
-    def _sample(self, m: MtData2, t_read: float) -> ImuSample | None:
-        if m.euler_deg is None:
+    def _sample(self, euler_deg: tuple[float, float, float] | None, stf: int | None,
+                pc: int | None, status_word: int | None, frame_bytes: int,
+                t_read: float) -> ImuSample | None:
+        if euler_deg is None:
             self.stats.no_euler += 1
             return None
         if self._frame_s is None:
-            self._frame_s = len(encode(m)) * self.byte_s
+            self._frame_s = frame_bytes * self.byte_s
         sent = t_read - self._frame_s
         t = sent
-        stf = m.sample_time_fine
         if stf is not None:
             if self._stf_prev is not None and stf < self._stf_prev:
                 self._stf_wraps += 1
@@ -268,16 +272,15 @@ class ImuSession:
             t = dev_s + self._offset(sent - dev_s)
         if self.last_sample_t_s is not None and t <= self.last_sample_t_s:
             t = self.last_sample_t_s + 1e-6  # never out of order
-        pc = m.packet_counter
         if pc is not None and self._last_pc is not None:
             self.stats.lost_samples += (pc - self._last_pc - 1) & 0xFFFF
         self._last_pc = pc
-        yaw = math.radians(m.euler_deg[2])
+        yaw = math.radians(euler_deg[2])
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))
         self.stats.samples += 1
         self.last_sample_t_s = t
         self.last_yaw_rad = yaw
-        return ImuSample(t, yaw, pc, m.status_word)
+        return ImuSample(t, yaw, pc, status_word)
 
     def _offset(self, candidate: float) -> float:
         """Sliding-window minimum of (read - uart - device) times (a monotone deque)."""

@@ -1,7 +1,8 @@
 """A simulated Xsens MTi-3 on its UART: the Xbus state machine and the MTData2 stream.
 
 This module owns the device's protocol behaviour (protocols §2.1-2.3); frames are built
-with ``rover_tui.link.xbus.encode`` and requests parsed with ``XbusDecoder``. Values come
+with ``rover_tui.link.xbus.encode`` (the MTData2 stream with an ``MtData2Packer``: the same
+bytes without building the message) and requests parsed with ``XbusDecoder``. Values come
 from ``mti_model.ImuSampler``.
 
 Behaviour
@@ -39,6 +40,7 @@ from rover_tui.link.xbus import (
     GoToConfigAck,
     GoToMeasurement,
     GoToMeasurementAck,
+    MtData2Packer,
     OutputConfigEntry,
     ProductCode,
     ReqDID,
@@ -121,6 +123,7 @@ class SimMti(UartDevice):
         self._epoch_s = 0.0
         self._counter = 0
         self._overflowing = False
+        self._packers: dict[tuple[int, ...], MtData2Packer] = {}  # per layout: a few
         super().__init__("imu", config.imu_baud, power_on_s)
         self._dispatch[_EV_TICK] = self._tick
 
@@ -191,11 +194,14 @@ class SimMti(UartDevice):
             else:
                 self._overflowing = False
                 counter = self._counter
-                msg = self._sampler.sample(self._world.truth_at(t_s), t_s - self._epoch_s, due,
-                                           layout, counter, tick * 100)
+                values = self._sampler.values(self._world.truth_at(t_s), t_s - self._epoch_s,
+                                              due, counter, tick * 100)
+                packer = self._packers.get(layout)
+                if packer is None:
+                    packer = self._packers[layout] = MtData2Packer(layout)
                 self._counter = (counter + 1) & 0xFFFF
                 self.stats.frames += 1
-                self._send(encode(msg), ready)
+                self._send(packer.frame(values), ready)
         if step is not None:
             nxt = tick + step
             self._schedule(self._epoch_s + nxt * TICK_S, _EV_TICK, nxt)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from rover_tui.link.xbus import MtData2, OutputConfigEntry, Xdi
 from rover_tui.sim.config import IMU_MAX_RATE_HZ, SimConfig
@@ -267,7 +268,14 @@ class ImuSampler:
 
     def sample(self, truth: TruthState, since_power_up_s: float, due: tuple[OutputItem, ...],
                layout: tuple[int, ...], packet_counter: int, sample_time_fine: int) -> MtData2:
-        values: dict[str, object] = {}
+        values = self.values(truth, since_power_up_s, due, packet_counter, sample_time_fine)
+        return MtData2(**values, layout=layout)
+
+    def values(self, truth: TruthState, since_power_up_s: float, due: tuple[OutputItem, ...],
+               packet_counter: int, sample_time_fine: int) -> dict[str, Any]:
+        """The MtData2 fields of one sample by name (``sample`` without the message; the
+        device packs them straight into a frame with an ``MtData2Packer``)."""
+        values: dict[str, Any] = {}
         heading_deg = math.degrees(truth.heading_rad)
         yaw_deg = heading_deg - self._offset_deg + self._drift_deg_s * since_power_up_s  # true
         q: Quat | None = None
@@ -316,7 +324,7 @@ class ImuSampler:
             else:  # _OP_DQ
                 half = 0.5 * item.period_ticks * TICK_S * truth.yaw_rate_rad_s
                 values["delta_q"] = (math.cos(half), 0.0, 0.0, math.sin(half))
-        return MtData2(**values, layout=layout)  # type: ignore[arg-type]
+        return values
 
     def _recipe(self, due: tuple[OutputItem, ...]) -> tuple[tuple[int, OutputItem], ...]:
         """(op, item) for each item of ``due``: the per-item dispatch, worked out once per
@@ -329,7 +337,7 @@ class ImuSampler:
         return recipe
 
     def _orientation_item(self, item: OutputItem, q: Quat, euler_deg: Vec3, truth: TruthState,
-                          delta: float, values: dict[str, object]) -> None:
+                          delta: float, values: dict[str, Any]) -> None:
         base, frame = item.base, item.xdi & _FRAME_MASK
         if base == _QUAT:
             values["quaternion"] = in_frame(q, frame)

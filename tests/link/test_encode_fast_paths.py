@@ -14,6 +14,7 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -164,3 +165,28 @@ def test_a_layout_equal_to_a_planned_one_but_not_of_ints_takes_the_checked_path(
     odd = dataclasses.replace(good, layout=(4128.0, 0x1060))  # equal, but 4128.0 is no XDI
     assert _outcome(xbus.encode, odd) == _outcome(_encode_mtdata2_checked, odd)
     assert _outcome(xbus.encode, odd)[0] == "error"
+
+
+@settings(max_examples=600)
+@given(mtdata2_messages())
+def test_the_packer_frames_exactly_what_encode_does(msg: xbus.MtData2) -> None:
+    # the simulated MTi packs its stream by name with an MtData2Packer: the same bytes as
+    # encode(MtData2(**values, layout=...)), or the same error naming the same field
+    if type(msg.layout) is not tuple or msg.unknown_items:
+        return  # a packer is for one layout of known items
+    values = {f.name: getattr(msg, f.name) for f in dataclasses.fields(msg)
+              if f.name not in ("frame", "precision", "layout", "unknown_items", "bid")
+              and getattr(msg, f.name) is not None}
+    packer = xbus.MtData2Packer(msg.layout)
+    for bid in (msg.bid, xbus.BID_MASTER):
+        want = _outcome(xbus.encode, xbus.MtData2(**values, layout=msg.layout, bid=bid))
+        assert _outcome(packer.frame, values, bid) == want
+        assert _outcome(packer.frame, values, bid) == want  # a second frame: the same
+
+
+def test_the_packer_names_a_missing_field() -> None:
+    packer = xbus.MtData2Packer((0x1020, 0x2030))
+    assert packer.frame({"packet_counter": 5, "euler_deg": (1.0, 2.0, 3.0)}) == xbus.encode(
+        xbus.MtData2(packet_counter=5, euler_deg=(1.0, 2.0, 3.0), layout=(0x1020, 0x2030)))
+    with pytest.raises(LinkProtocolError, match="euler_deg is None"):
+        packer.frame({"packet_counter": 5})

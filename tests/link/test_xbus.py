@@ -427,7 +427,7 @@ messages = st.one_of(simple_messages, mtdata2_messages())
 clean_garbage = st.binary(max_size=24).map(lambda b: b.replace(b"\xfa", b""))
 
 
-def _feed_split(decoder: xbus.XbusDecoder, stream: bytes, cuts: list[int]) -> list[object]:
+def _feed_split(decoder: xbus.XbusDecoder | xbus.MtData2RowDecoder, stream: bytes, cuts: list[int]) -> list[object]:
     out: list[object] = []
     last = 0
     for cut in sorted(cuts) + [len(stream)]:
@@ -477,6 +477,59 @@ def test_chunking_never_changes_the_output(parts: list[bytes], cuts: list[int]) 
     split = xbus.XbusDecoder()
     assert _feed_split(split, stream, [c % (len(stream) + 1) for c in cuts]) == expected
     assert split.stats == whole.stats
+
+
+ROW_FIELDS = ("euler_deg", "sample_time_fine", "packet_counter", "status_word", "quaternion")
+
+
+def _as_row(item: object, fields: tuple[str, ...]) -> object:
+    if isinstance(item, MtData2):
+        return (*(getattr(item, f) for f in fields), len(xbus.encode(item)))
+    return item
+
+
+@given(
+    st.lists(st.one_of(nasty_parts, device_items.map(
+        lambda items: raw_frame(0x36, b"".join(struct.pack(">HB", x, len(v)) + v
+                                               for x, v in items)))), max_size=12),
+    st.lists(st.integers(0, 4000), max_size=6),
+    st.integers(1, 3),
+)
+def test_rows_are_the_full_decode_projected(parts: list[bytes], cuts: list[int],
+                                            repeat: int) -> None:
+    # repeat: a layout seen before goes through its learned plan, the first time not
+    stream = b"".join(parts) * repeat
+    full = xbus.XbusDecoder()
+    expected = [_as_row(item, ROW_FIELDS) for item in full.feed(stream) + list(full.flush())]
+    rows = xbus.MtData2RowDecoder(ROW_FIELDS)
+    assert _feed_split(rows, stream, [c % (len(stream) + 1) for c in cuts]) == expected
+    assert rows.stats == full.stats
+
+
+def test_rows_come_from_the_learned_plan_and_keep_their_order() -> None:
+    sample = MtData2(packet_counter=7, sample_time_fine=1234, euler_deg=(1.0, -2.0, 90.5),
+                     status_word=3, layout=(0x1020, 0x1060, 0x2030, 0xE020))
+    frame = xbus.encode(sample)
+    decoder = xbus.MtData2RowDecoder(("euler_deg", "packet_counter", "acc_m_s2"))
+    out = decoder.feed(frame + xbus.encode(xbus.GoToConfigAck()) + frame)
+    row = ((1.0, -2.0, 90.5), 7, None, len(frame))
+    assert out == [row, xbus.GoToConfigAck(), row]
+    assert decoder.stats.frames == 3
+
+
+def test_rows_of_another_layout_with_the_same_length_are_not_read_through_the_plan() -> None:
+    a = MtData2(packet_counter=7, sample_time_fine=1234, layout=(0x1020, 0x1060))
+    b = MtData2(packet_counter=8, sample_time_fine=5678, layout=(0x1060, 0x1020))
+    fa, fb = xbus.encode(a), xbus.encode(b)
+    assert len(fa) == len(fb)
+    decoder = xbus.MtData2RowDecoder(("packet_counter", "sample_time_fine"))
+    assert decoder.feed(fa + fa + fb + fa) == [(7, 1234, len(fa))] * 2 + [
+        (8, 5678, len(fb)), (7, 1234, len(fa))]
+
+
+def test_rows_reject_a_field_mtdata2_has_not() -> None:
+    with pytest.raises(ValueError, match="'yaw'"):
+        xbus.MtData2RowDecoder(("yaw",))
 
 
 def _check_accounting(stream: bytes, cuts: list[int]) -> None:

@@ -21,12 +21,15 @@ Modules (import from ``rover_tui.link.xbus``; the split is an implementation det
 
 * ``messages`` - MIDs, XDIs, enums, limits and the frozen message dataclasses;
 * ``mtdata2``  - the MTData2 item table and its decoder / encoder (with the fast path);
-* ``codec``    - framing, the other messages, ``encode`` / ``decode_frame``, ``XbusDecoder``.
+* ``codec``    - framing, the other messages, ``encode`` / ``decode_frame``, ``XbusDecoder``
+  (and its fast lanes for one stream: ``MtData2RowDecoder``, ``MtData2Packer``).
 """
 
 from __future__ import annotations
 
 from rover_tui.link.xbus.codec import (
+    MtData2Packer,
+    MtData2RowDecoder,
     XbusDecoder,
     decode_frame,
     encode,
@@ -91,6 +94,8 @@ __all__ = [
     "GoToMeasurementAck",
     "Mid",
     "MtData2",
+    "MtData2Packer",
+    "MtData2RowDecoder",
     "OutputConfigEntry",
     "Precision",
     "ProductCode",

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable
-from typing import Final
+from typing import Any, Final
 
 from rover_tui.errors import LinkProtocolError
 from rover_tui.link.framing import BadFrame, DecoderStats, RejectReason
 from rover_tui.link.xbus.messages import (
+    BID_MASTER,
     MAX_EXTENDED_LEN,
     MAX_OUTPUT_ENTRIES,
     MAX_STANDARD_LEN,
@@ -44,11 +45,15 @@ from rover_tui.link.xbus.messages import (
     XbusMessage,
 )
 from rover_tui.link.xbus.mtdata2 import (
+    _VALUE_FIELDS,
     _Buffer,
     _decode_mtdata2,
     _encode_fast,
     _encode_mtdata2,
+    _make_encode_plan,
     _Reject,
+    field_slots,
+    mtdata2_row,
 )
 
 _EMPTY: Final[dict[type, int]] = {
@@ -165,6 +170,47 @@ def encode(msg: XbusMessage) -> bytes:
     return b"\xfa" + head + data + bytes((checksum,))
 
 
+class MtData2Packer:
+    """Complete MTData2 frames of one ``layout`` from values by field name, without
+    building an ``MtData2`` (a simulated MTi streams one layout at 100 Hz, and the message
+    object costs more than the packing). ``frame(values)`` is byte for byte
+    ``encode(MtData2(**values, layout=layout, bid=bid))``; what the one-struct plan cannot
+    pack (a missing or extra field, a value out of range, a layout it has no plan for)
+    goes through exactly that, which names the bad field."""
+
+    __slots__ = ("_names", "_plan", "layout")
+
+    def __init__(self, layout: tuple[int, ...]) -> None:
+        self.layout = layout
+        self._plan = plan = _make_encode_plan(layout)
+        self._names = () if plan is None else tuple(
+            _VALUE_FIELDS[slot] for slot in plan.pick(tuple(range(len(_VALUE_FIELDS)))))
+
+    def frame(self, values: dict[str, Any], bid: int = BID_MASTER) -> bytes:
+        plan = self._plan
+        if plan is not None and len(values) == len(self._names) and type(bid) is int \
+                and 0 <= bid <= 0xFF:
+            args = plan.template.copy()
+            try:
+                for (at, n), name in zip(plan.places, self._names):
+                    value = values[name]
+                    if n:
+                        if len(value) != n:
+                            raise ValueError
+                        args[at : at + n] = value
+                    else:
+                        args[at] = value
+                data = plan.struct.pack(*args)
+            except (KeyError, struct.error, OverflowError, ValueError, TypeError):
+                pass
+            else:
+                n_data = len(data)
+                if n_data <= MAX_STANDARD_LEN:
+                    checksum = -(bid + _MT_DATA2 + n_data + sum(data)) & 0xFF
+                    return bytes((PREAMBLE, bid, _MT_DATA2, n_data)) + data + bytes((checksum,))
+        return encode(MtData2(**values, layout=self.layout, bid=bid))
+
+
 def _decode_message(
     buf: _Buffer, bid: int, mid: int, start: int, end: int
 ) -> XbusMessage | _Reject:
@@ -240,29 +286,29 @@ def decode_frame(frame: bytes, offset: int = 0) -> XbusMessage | BadFrame:
     return result
 
 
-class XbusDecoder:
-    """Incremental decoder (docs/architecture.md "Stream decoder contract").
+class _StreamDecoder:
+    """The incremental decoder of both public decoders below (docs/architecture.md "Stream
+    decoder contract"); ``_slots`` set: MTData2 frames come out as rows."""
 
-    ``only_bid`` makes a preamble count only when followed by that BID: a lone MTi-3 always
-    uses 0xFF, and the filter stops a stray FA from making the decoder wait for up to 255
-    bytes of false frame. Default: any BID.
-    """
+    __slots__ = ("_base", "_buf", "_fields", "_memo", "_only_bid", "_slots", "stats")
 
-    __slots__ = ("_base", "_buf", "_only_bid", "stats")
-
-    def __init__(self, only_bid: int | None = None) -> None:
+    def __init__(self, only_bid: int | None, rows: tuple[str, ...] | None) -> None:
         self.stats = DecoderStats()
         self._buf = bytearray()
         self._base = 0  # stream offset of _buf[0]
         self._only_bid = only_bid
+        self._fields = rows
+        self._slots = None if rows is None else field_slots(rows)
+        self._memo: dict[int, Any] = {}
 
-    def feed(self, data: bytes) -> list[XbusMessage | BadFrame]:
+    def _feed(self, data: bytes) -> list[Any]:
         buf = self._buf
         buf += data
         n = len(buf)
-        out: list[XbusMessage | BadFrame] = []
+        out: list[Any] = []
         stats = self.stats
         only_bid = self._only_bid
+        slots = self._slots
         pos = 0
         while True:
             i = buf.find(PREAMBLE, pos)
@@ -300,12 +346,23 @@ class XbusDecoder:
                 )
                 pos = i + 1
                 continue
-            result = _decode_message(buf, buf[i + 1], buf[i + 2], i + head, end - 1)
+            mid = buf[i + 2]
+            if slots is not None and mid == _MT_DATA2:
+                row = mtdata2_row(buf, i + head, end - 1, slots, self._memo, end - i)
+                if row is not None:
+                    out.append(row)
+                    stats.frames += 1
+                    pos = end
+                    continue
+            result = _decode_message(buf, buf[i + 1], mid, i + head, end - 1)
             if isinstance(result, tuple):
                 out.append(self._reject(result[0], i, end, result[1]))
                 pos = i + 1
                 continue
-            out.append(result)
+            if slots is not None and type(result) is MtData2:
+                out.append((*(getattr(result, f) for f in self._fields or ()), end - i))
+            else:
+                out.append(result)
             stats.frames += 1
             pos = end
         if pos:
@@ -331,3 +388,36 @@ class XbusDecoder:
         self.stats.reject(reason)
         self.stats.bytes_skipped += 1
         return BadFrame(reason, self._base + start, bytes(self._buf[start:end]), detail)
+
+
+class XbusDecoder(_StreamDecoder):
+    """Incremental decoder (docs/architecture.md "Stream decoder contract").
+
+    ``only_bid`` makes a preamble count only when followed by that BID: a lone MTi-3 always
+    uses 0xFF, and the filter stops a stray FA from making the decoder wait for up to 255
+    bytes of false frame. Default: any BID.
+    """
+
+    __slots__ = ()
+
+    def __init__(self, only_bid: int | None = None) -> None:
+        super().__init__(only_bid, None)
+
+    def feed(self, data: bytes) -> list[XbusMessage | BadFrame]:
+        return self._feed(data)
+
+
+class MtData2RowDecoder(_StreamDecoder):
+    """``XbusDecoder`` whose MTData2 frames come out as rows: a plain tuple of the ``rows``
+    fields' values (None when absent), then the frame's length in bytes. For a reader that
+    needs a few fields of a 100 Hz stream (the runner's IMU session): building the
+    ``MtData2`` costs more than the rest of decoding it. Every other frame comes out as
+    from ``XbusDecoder``; a bad field name is a ValueError at once."""
+
+    __slots__ = ()
+
+    def __init__(self, rows: tuple[str, ...], only_bid: int | None = None) -> None:
+        super().__init__(only_bid, rows)
+
+    def feed(self, data: bytes) -> list[XbusMessage | BadFrame | tuple[Any, ...]]:
+        return self._feed(data)

@@ -306,6 +306,45 @@ def _decode_mtdata2(buf: _Buffer, start: int, end: int, bid: int) -> MtData2 | _
     return _new_mtdata2(*values, frame, precision, layout, tuple(unknown), bid)
 
 
+# Rows: a projection of MTData2 onto a few fields, for a stream decoder whose reader needs
+# only those (the runner's 100 Hz IMU stream: building the MtData2 costs more than
+# everything else of decoding it). A row is the projected values, None when absent.
+
+_RowGetters: TypeAlias = tuple[Callable[[tuple[Any, ...]], Any] | None, ...]
+
+
+def field_slots(names: tuple[str, ...]) -> tuple[int, ...]:
+    """The value slots of MtData2 field names (for ``mtdata2_row``); ValueError names a bad one."""
+    slots = []
+    for name in names:
+        if name not in _VALUE_FIELDS:
+            raise ValueError(f"not an MtData2 value field: {name!r} "
+                             f"(expected one of {', '.join(_VALUE_FIELDS)})")
+        slots.append(_VALUE_FIELDS.index(name))
+    return tuple(slots)
+
+
+def mtdata2_row(buf: _Buffer, start: int, end: int, slots: tuple[int, ...],
+                memo: dict[int, tuple[_Plan, _RowGetters]], tail: Any) -> tuple[Any, ...] | None:
+    """The values of ``slots`` in DATA = ``buf[start:end]``, then ``tail``, through the
+    plan of a layout seen before; None when no plan applies (the caller decodes the frame
+    in full, which learns the plan). ``memo``: the caller's, per DATA length."""
+    n = end - start
+    plan = _PLANS.get(n)
+    if plan is None:
+        return None
+    known = memo.get(n)
+    if known is None or known[0] is not plan:
+        by_slot = dict(plan.fields)
+        known = memo[n] = (plan, tuple(by_slot.get(slot) for slot in slots))
+    raw = plan.struct.unpack_from(buf, start)
+    if plan.headers(raw) != plan.expected:
+        return None
+    row = [None if g is None else g(raw) for g in known[1]]
+    row.append(tail)
+    return tuple(row)
+
+
 def _encode_item(item: _Item, value: Any, name: str) -> bytes:
     try:
         return item.encode(value)

@@ -181,8 +181,9 @@ class RoverCore:
             if out:
                 self._writes["rcm"].append(out)
         elif port == "imu":
-            for m in self.imu.feed(data, t_s):
-                self.nav.on_imu(m.t_s, m.yaw_rad, m.packet_counter)
+            on_imu = self.nav.on_imu
+            for t, yaw, pc, _ in self.imu.feed(data, t_s):  # ImuSample: 100 a second
+                on_imu(t, yaw, pc)
             out = self.imu.take_output()
             if out:
                 self._writes["imu"].append(out)

@@ -30,6 +30,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 from enum import Enum
+from typing import NamedTuple
 
 from rover_tui.link.framing import BadFrame
 from rover_tui.link.xbus import (
@@ -69,8 +70,7 @@ class ImuState(Enum):
     FAILED = "failed"
 
 
-@dataclass(frozen=True, slots=True)
-class ImuSample:
+class ImuSample(NamedTuple):  # a NamedTuple: made for every sample, 100 a second
     t_s: float  # sample time on the runner's clock
     yaw_rad: float  # ENU yaw, CCW, wrapped to (-pi, pi]
     packet_counter: int | None

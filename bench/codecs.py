@@ -59,6 +59,14 @@ MTDATA2_TYPICAL = xbus.MtData2(
     free_acc_m_s2=(0.0224, 0.0114, 0.1189),
     status_word=3,
 )
+# The runner's IMU session reads only these fields (rover.imu_session), through the row
+# decoder; the simulated MTi packs the same layout by name (sim.mti_device).
+SAMPLE_FIELDS = ("euler_deg", "sample_time_fine", "packet_counter", "status_word")
+TYPICAL_LAYOUT = (0x1020, 0x1060, 0x2030, 0x4030, 0xE020)  # the encoder's order of TYPICAL
+TYPICAL_PACKER = xbus.MtData2Packer(TYPICAL_LAYOUT)
+TYPICAL_VALUES = {"packet_counter": 31660, "sample_time_fine": 100_000,
+                  "euler_deg": (-0.4656, -1.2019, 8.1677),
+                  "free_acc_m_s2": (0.0224, 0.0114, 0.1189), "status_word": 3}
 MTDATA2_WIDE = xbus.MtData2(
     temperature_c=31.5,
     packet_counter=1,
@@ -96,6 +104,14 @@ CASES: list[Case] = [
         xbus.encode(MTDATA2_TYPICAL),
         xbus.XbusDecoder,
         lambda: xbus.encode(MTDATA2_TYPICAL),
+        rate_hz=100.0,
+    ),
+    Case(
+        "xbus",
+        "  the same, rows of 4 fields / packer",
+        TYPICAL_PACKER.frame(TYPICAL_VALUES),
+        lambda: xbus.MtData2RowDecoder(SAMPLE_FIELDS),
+        lambda: TYPICAL_PACKER.frame(TYPICAL_VALUES),
         rate_hz=100.0,
     ),
     Case(
@@ -188,6 +204,8 @@ def cpu_name() -> str:
 
 
 def main() -> None:
+    if TYPICAL_PACKER.frame(TYPICAL_VALUES) != xbus.encode(MTDATA2_TYPICAL):
+        raise SystemExit("the packer's frame differs from encode's: a broken entry")
     print(f"machine: {cpu_name()}, {os.cpu_count()} cores, {platform.platform()}")
     impl = platform.python_implementation()
     print(f"python:  {impl} {platform.python_version()} ({sys.executable})")

@@ -15,6 +15,8 @@ until the position is reached, turn turns with the IMU) made safe and observable
   overshoot past ``max_overshoot_m`` or a rover more than ``max_cross_track_m`` off its line.
 - Legs have absolute targets (``mission.plan_path``), so pausing and resuming continues
   towards the same point, and errors do not accumulate from leg to leg.
+- How a forward leg or a turn is driven, cycle by cycle, is ``executor_legs`` (a leg run per
+  leg); this module keeps the states, the sensor and time checks, and the events.
 
 Headings: the site heading is the filtered IMU yaw plus an offset. The offset is the
 estimate's ``yaw_offset_rad`` when the filter knows it; otherwise it is fixed at START from
@@ -33,12 +35,11 @@ from rover_tui.nav.control import (
     ControlParams,
     LineDiagnostics,
     LineFollower,
-    TurnController,
     TurnDiagnostics,
     YawFilter,
     YawState,
-    line_errors,
 )
+from rover_tui.nav.executor_legs import ForwardRun, LegStep, TurnRun
 from rover_tui.nav.executor_types import (
     CommandResult,
     EventKind,
@@ -68,8 +69,6 @@ __all__ = [
     "MissionExecutor",
     "SensorHealth",
 ]
-
-
 
 # The yaw filter's gains are tuned for 50 Hz samples (control.YAW_REF_PERIOD_S); a 100 Hz
 # IMU's samples in between are skipped. Feeding all of them with rescaled gains was tried:
@@ -124,13 +123,9 @@ class MissionExecutor:
         self._leg_started_t_s = 0.0
         self._paused_total_s = 0.0
         self._paused_at_t_s: float | None = None
-        self._settle_since_t_s: float | None = None
-        self._overshoot_m = 0.0
-        self._turn: TurnController | None = None
-        self._follower = LineFollower(self.control)
+        self._follower = LineFollower(self.control)  # the run's: its trim carries over
+        self._leg_run: ForwardRun | TurnRun | None = None  # the current leg's, if it moves
         self._timeouts: dict[int, float] = {}  # timeout_s per leg of the plan, by id
-        self._line_diag: LineDiagnostics | None = None
-        self._turn_diag: TurnDiagnostics | None = None
         self._last_cmd = STOP
 
     def _leg(self) -> Leg | None:
@@ -222,8 +217,8 @@ class MissionExecutor:
             if self._paused_at_t_s is not None:
                 paused = max(0.0, t_s - self._paused_at_t_s)
                 self._paused_total_s += paused
-                if self._settle_since_t_s is not None:
-                    self._settle_since_t_s += paused
+                if isinstance(self._leg_run, ForwardRun):
+                    self._leg_run.paused(paused)
             self._paused_at_t_s = None
             self._state = RunState.RUNNING
             return CommandResult(
@@ -358,31 +353,9 @@ class MissionExecutor:
         leg = self._leg()
         if leg is None:  # (not running: next_update_s says inf whatever this gives)
             return math.inf
-        p = self.params
-        fine = t_s + p.fine_period_s
-        if leg.kind is LegKind.FORWARD:
-            if self._settle_since_t_s is not None:
-                return self._settle_since_t_s + p.stop_settle_s
-            diag = self._line_diag
-            if diag is None:
-                return fine
-            speed = max(leg.speed_m_s, diag.along_speed_m_s)
-            horizon = speed * (p.fine_horizon_s + self.control.stop_lag_s)
-            return fine if diag.along_remaining_m <= horizon else math.inf
-        if leg.kind is LegKind.TURN:
-            turn, diag_t = self._turn, self._turn_diag
-            if turn is None or diag_t is None or turn.done:
-                return fine
-            since = turn.stopped_since_s
-            if since is not None:
-                return since + self.control.turn_settle_s
-            if turn.nudges:
-                return fine  # a nudge starts from rest: its rate says nothing yet
-            c = self.control
-            window = c.turn_aim_rad + abs(diag_t.rate_rad_s) * (c.turn_stop_lag_s
-                                                                 + p.fine_horizon_s)
-            return fine if abs(diag_t.remaining_rad) <= window else math.inf
-        return self._leg_started_t_s + self._paused_total_s + leg.duration_s
+        if self._leg_run is not None:
+            return self._leg_run.wake_s(t_s)
+        return self._leg_started_t_s + self._paused_total_s + leg.duration_s  # a wait
 
     def _output(
         self, t_s: float, command: WheelCommand, events: list[ExecutorEvent]
@@ -399,19 +372,19 @@ class MissionExecutor:
             len(plan.legs) if plan is not None else 0,
             leg,
             leg.end if leg is not None else None,
-            self._line_diag if leg is not None and leg.kind is LegKind.FORWARD else None,
-            self._turn_diag if leg is not None and leg.kind is LegKind.TURN else None,
+            self._line_diag(),
+            self._turn_diag(),
             tuple(events),
         )
 
     def snapshot(self) -> ExecutorSnapshot:
         leg = self._leg()
-        line = self._line_diag if leg is not None and leg.kind is LegKind.FORWARD else None
+        line, turn = self._line_diag(), self._turn_diag()
         heading_error: float | None = None
         if line is not None:
             heading_error = line.heading_error_rad
-        elif leg is not None and leg.kind is LegKind.TURN and self._turn_diag is not None:
-            heading_error = self._turn_diag.remaining_rad
+        elif turn is not None:
+            heading_error = turn.remaining_rad
         plan = self._plan
         return ExecutorSnapshot(
             self._state,
@@ -430,6 +403,14 @@ class MissionExecutor:
         )
 
     # -- internals ------------------------------------------------------------------------
+    def _line_diag(self) -> LineDiagnostics | None:
+        run = self._leg_run
+        return run.diag if isinstance(run, ForwardRun) else None
+
+    def _turn_diag(self) -> TurnDiagnostics | None:
+        run = self._leg_run
+        return run.diag if isinstance(run, TurnRun) else None
+
     def _heading(self, yaw: YawState) -> float:
         """Continuous site heading: filtered unwrapped yaw + offset."""
         return yaw.yaw_rad + (self._offset_rad or 0.0)
@@ -450,7 +431,6 @@ class MissionExecutor:
     def _expected_s(self, leg: Leg) -> float:
         return expected_duration_s(leg, self.control, self.params)
 
-
     def timeout_s(self, leg: Leg) -> float:
         """How long ``leg`` may take before it is a STEP_TIMEOUT fault."""
         return (
@@ -467,12 +447,13 @@ class MissionExecutor:
         self._leg_index = index
         self._leg_started_t_s = t_s
         self._paused_total_s = 0.0
-        self._settle_since_t_s = None
-        self._overshoot_m = 0.0
-        self._turn = None
-        self._line_diag = None
-        self._turn_diag = None
         leg = self._plan.legs[index]
+        if leg.kind is LegKind.FORWARD:
+            self._leg_run = ForwardRun(leg, self._follower, self.params, self.control)
+        elif leg.kind is LegKind.TURN:
+            self._leg_run = TurnRun(leg, self.params, self.control)
+        else:
+            self._leg_run = None
         if previous is not None and previous.step_index == leg.step_index:
             return []  # the second leg of a goto: the step has already started
         step = self._plan.mission.steps[leg.step_index]
@@ -519,19 +500,24 @@ class MissionExecutor:
                     f"leg {self._leg_index} took {elapsed:.1f} s (timeout {limit:.1f} s)",
                     events,
                 )
-            done: ExecutorEvent | None = None
-            if leg.kind is LegKind.FORWARD:
-                command, done = self._run_forward(leg, t_s, dt, events)
-            elif leg.kind is LegKind.TURN:
-                command, done = self._run_turn(leg, t_s, dt)
-            else:
-                command = STOP
-                if elapsed >= leg.duration_s:
-                    done = self._event(
-                        t_s, EventKind.STEP_COMPLETED, f"waited {leg.duration_s:g} s"
-                    )
-            if self._state is not RunState.RUNNING or done is None:
-                return command
+            step = self._step_leg(leg, elapsed, t_s, dt)
+            if step.fault is not None:
+                return self._fault_now(t_s, step.fault[0], step.fault[1], events)
+            if step.overshoot is not None:
+                msg, past_m = step.overshoot
+                events.append(
+                    self._event(t_s, EventKind.OVERSHOOT, msg, along_track_error_m=-past_m)
+                )
+            if step.done is None:
+                return step.command
+            done = self._event(
+                t_s,
+                EventKind.STEP_COMPLETED,
+                step.done,
+                along_track_error_m=step.along_track_error_m,
+                cross_track_error_m=step.cross_track_error_m,
+                heading_error_rad=step.heading_error_rad,
+            )
             assert self._leg_index is not None
             last = self._leg_index + 1 >= len(self._plan.legs)
             if last or self._plan.legs[self._leg_index + 1].step_index != leg.step_index:
@@ -545,71 +531,16 @@ class MissionExecutor:
             events.extend(self._begin_leg(self._leg_index + 1, t_s))
         return STOP
 
-    def _run_forward(
-        self, leg: Leg, t_s: float, dt: float, events: list[ExecutorEvent]
-    ) -> tuple[WheelCommand, ExecutorEvent | None]:
-        """(command, the completion event once the leg is done)."""
-        est, yaw = self._estimate, self._yaw.state
-        assert est is not None and yaw is not None
-        heading = wrap_angle(self._heading(yaw))
-        if self._settle_since_t_s is None:
-            out = self._follower.update(leg, est, heading, t_s, self._last_cmd, dt)
-            self._line_diag = out.diagnostics
-            if abs(out.diagnostics.cross_track_m) > self.params.max_cross_track_m:
-                reason = (
-                    f"{abs(out.diagnostics.cross_track_m) * 100:.0f} cm off the line (limit "
-                    f"{self.params.max_cross_track_m * 100:.0f} cm)"
-                )
-                return self._fault_now(t_s, FaultKind.OFF_PATH, reason, events), None
-            if not out.arrived:
-                return out.command, None
-            self._settle_since_t_s = t_s
-            self._overshoot_m = out.overshoot_m
-            if out.overshoot_m > self.params.overshoot_report_m:
-                msg = f"passed the target by {out.overshoot_m * 100:.1f} cm before stopping"
-                if out.overshoot_m > self.params.max_overshoot_m:
-                    return self._fault_now(t_s, FaultKind.OVERSHOOT, msg, events), None
-                events.append(
-                    self._event(t_s, EventKind.OVERSHOOT, msg, along_track_error_m=-out.overshoot_m)
-                )
-            return STOP, None
-        diag = line_errors(leg, est, heading, t_s, self.control, self._follower.trim)
-        self._line_diag = diag
-        if t_s - self._settle_since_t_s < self.params.stop_settle_s:
-            return STOP, None
-        return STOP, (
-            self._event(
-                t_s,
-                EventKind.STEP_COMPLETED,
-                f"reached ({leg.end.x_m * 100:.1f}, {leg.end.y_m * 100:.1f}) cm, "
-                f"{diag.along_remaining_m * 100:+.1f} cm along, "
-                f"{diag.cross_track_m * 100:+.1f} cm across",
-                along_track_error_m=diag.along_remaining_m,
-                cross_track_error_m=diag.cross_track_m,
-                heading_error_rad=angle_diff(heading, leg.end.heading_rad),
-            )
-        )
-
-    def _run_turn(
-        self, leg: Leg, t_s: float, dt: float
-    ) -> tuple[WheelCommand, ExecutorEvent | None]:
+    def _step_leg(self, leg: Leg, elapsed: float, t_s: float, dt: float) -> LegStep:
+        run = self._leg_run
         yaw = self._yaw.state
-        assert yaw is not None
-        heading = self._heading(yaw)
-        if self._turn is None:
-            # Turn as written (270 stays 270), corrected by where the rover actually points,
-            # so it ends on the plan's absolute heading.
-            rotation = leg.turn_rad + angle_diff(leg.start.heading_rad, wrap_angle(heading))
-            self._turn = TurnController(self.control, heading + rotation)
-        out = self._turn.update(heading, yaw.rate_rad_s, t_s, self._last_cmd, dt)
-        self._turn_diag = out.diagnostics
-        if not out.done:
-            return out.command, None
-        error = angle_diff(wrap_angle(heading), leg.end.heading_rad)
-        return STOP, self._event(
-            t_s,
-            EventKind.STEP_COMPLETED,
-            f"turned to {math.degrees(leg.end.heading_rad):.1f} deg "
-            f"({math.degrees(error):+.2f} deg)",
-            heading_error_rad=error,
-        )
+        if isinstance(run, ForwardRun):
+            est = self._estimate
+            assert est is not None and yaw is not None  # _stale_sensors checked both
+            return run.step(est, wrap_angle(self._heading(yaw)), t_s, self._last_cmd, dt)
+        if isinstance(run, TurnRun):
+            assert yaw is not None
+            return run.step(self._heading(yaw), yaw.rate_rad_s, t_s, self._last_cmd, dt)
+        if elapsed >= leg.duration_s:  # a wait
+            return LegStep(STOP, f"waited {leg.duration_s:g} s")
+        return LegStep(STOP)

@@ -355,6 +355,20 @@ def test_pause_stops_the_motors_and_resume_keeps_the_same_target() -> None:
     assert b.ex.snapshot().state is S.RUNNING
 
 
+def test_a_pause_while_settling_resumes_with_the_settle_time_it_had_left() -> None:
+    b = moving_forward()
+    settle = b.ex.params.stop_settle_s  # 0.4 s
+    b.x, b.vx = 0.499, 0.07
+    assert b.step().command == STOP  # within the stop lag: the settle starts
+    b.vx = 0.0
+    b.run(0.2)
+    b.cmd(C.PAUSE)
+    b.run(5.0)
+    b.cmd(C.RESUME)
+    assert b.run(settle - 0.2 - 2 * DT)[-1].state is S.RUNNING  # still settling
+    assert b.run(4 * DT)[-1].state is S.COMPLETED
+
+
 def test_a_paused_wait_resumes_with_the_time_it_had_left() -> None:
     b = bench_in(S.IDLE)
     plan = make_plan("  - wait: 2\n")

@@ -50,7 +50,9 @@ from rover_tui.link.xbus.mtdata2 import (
     _decode_mtdata2,
     _encode_fast,
     _encode_mtdata2,
+    _items,
     _make_encode_plan,
+    _pack_present,
     _Reject,
     field_slots,
     mtdata2_row,
@@ -178,36 +180,28 @@ class MtData2Packer:
     pack (a missing or extra field, a value out of range, a layout it has no plan for)
     goes through exactly that, which names the bad field."""
 
-    __slots__ = ("_names", "_plan", "layout")
+    __slots__ = ("_get", "_n", "_plan", "layout")
 
     def __init__(self, layout: tuple[int, ...]) -> None:
         self.layout = layout
         self._plan = plan = _make_encode_plan(layout)
-        self._names = () if plan is None else tuple(
-            _VALUE_FIELDS[slot] for slot in plan.pick(tuple(range(len(_VALUE_FIELDS)))))
+        names = [] if plan is None else [
+            _VALUE_FIELDS[slot] for slot in plan.pick(tuple(range(len(_VALUE_FIELDS))))]
+        self._n = len(names)
+        self._get = _items(names)  # the values in wire order, from the dict by name
 
     def frame(self, values: dict[str, Any], bid: int = BID_MASTER) -> bytes:
         plan = self._plan
-        if plan is not None and len(values) == len(self._names) and type(bid) is int \
+        if plan is not None and len(values) == self._n and type(bid) is int \
                 and 0 <= bid <= 0xFF:
-            args = plan.template.copy()
             try:
-                for (at, n), name in zip(plan.places, self._names):
-                    value = values[name]
-                    if n:
-                        if len(value) != n:
-                            raise ValueError
-                        args[at : at + n] = value
-                    else:
-                        args[at] = value
-                data = plan.struct.pack(*args)
-            except (KeyError, struct.error, OverflowError, ValueError, TypeError):
-                pass
-            else:
-                n_data = len(data)
-                if n_data <= MAX_STANDARD_LEN:
-                    checksum = -(bid + _MT_DATA2 + n_data + sum(data)) & 0xFF
-                    return bytes((PREAMBLE, bid, _MT_DATA2, n_data)) + data + bytes((checksum,))
+                present = self._get(values)
+            except KeyError:
+                present = None
+            data = None if present is None else _pack_present(plan, present)
+            if data is not None and len(data) <= MAX_STANDARD_LEN:
+                checksum = -(bid + _MT_DATA2 + len(data) + sum(data)) & 0xFF
+                return bytes((PREAMBLE, bid, _MT_DATA2, len(data))) + data + bytes((checksum,))
         return encode(MtData2(**values, layout=self.layout, bid=bid))
 
 

@@ -382,7 +382,7 @@ def _attrs(names: list[str]) -> Callable[[Any], tuple[Any, ...]]:
     return lambda obj: ()
 
 
-def _items(keys: list[int]) -> Callable[[Any], tuple[Any, ...]]:
+def _items(keys: list[Any]) -> Callable[[Any], tuple[Any, ...]]:
     """``itemgetter(*keys)`` that always returns a tuple (of one, or none)."""
     if len(keys) > 1:
         return itemgetter(*keys)
@@ -479,7 +479,16 @@ def _encode_fast(m: MtData2) -> bytes | None:
             present = plan.get(m)
         else:
             present = plan.pick(values)
-        args = plan.template.copy()
+    except (struct.error, OverflowError, ValueError, TypeError):
+        return None
+    return _pack_present(plan, present)
+
+
+def _pack_present(plan: _EncodePlan, present: tuple[Any, ...]) -> bytes | None:
+    """The DATA of ``plan``'s values in wire order, or None when a value has the wrong
+    length or struct refuses it (the checked walk then names it)."""
+    args = plan.template.copy()
+    try:
         for (at, n), value in zip(plan.places, present):
             if n:
                 if len(value) != n:

@@ -52,6 +52,19 @@ __all__ = [
 _TELEMETRY_STRUCT = struct.Struct(">IIBBHHiihh4e6hiiHhhHhbb")
 _F16_MAX: Final = 65504.0  # the largest finite IEEE half
 _F16 = struct.Struct(">e")
+_F16X4 = struct.Struct(">4e")
+_PAIRS: Final = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))  # the correlations' order
+
+
+def _to_half(v: float) -> float:
+    """``v`` rounded to an IEEE half; +inf when it is too large for one."""
+    try:
+        out: float = _F16.unpack(_F16.pack(v))[0]
+    except OverflowError:
+        out = math.inf
+    return out
+
+
 _RUN_STATES: Final = {int(s): s for s in RunState}
 
 
@@ -87,34 +100,22 @@ class StateCovariance:
         if any(not math.isfinite(v) or v < 0 for v in var):
             raise LinkProtocolError(f"StateCovariance: diagonal {var} must be finite and >= 0")
         std = [math.sqrt(v) for v in var]
-
-        def rho(i: int, j: int) -> float:
-            if std[i] == 0.0 or std[j] == 0.0:
-                return 0.0
-            r = float(cov[i][j]) / (std[i] * std[j])
+        rhos: list[float] = []
+        for i, j in _PAIRS:  # 10 Hz on the rover: one loop, no closures
+            si, sj = std[i], std[j]
+            if si == 0.0 or sj == 0.0:
+                rhos.append(0.0)
+                continue
+            r = float(cov[i][j]) / (si * sj)
             if not math.isfinite(r):
                 raise LinkProtocolError(f"StateCovariance: cov[{i}][{j}] is not finite")
-            return round(max(-1.0, min(1.0, r)) * RHO_SCALE) / RHO_SCALE
-
-        def half(v_mm: float) -> float:
-            try:
-                out: float = _F16.unpack(_F16.pack(v_mm))[0]
-            except OverflowError:
-                out = math.inf
-            return out
-
-        return cls(
-            std_x_mm=half(std[0] * 1000.0),
-            std_y_mm=half(std[1] * 1000.0),
-            std_vx_mm_s=half(std[2] * 1000.0),
-            std_vy_mm_s=half(std[3] * 1000.0),
-            rho_x_y=rho(0, 1),
-            rho_x_vx=rho(0, 2),
-            rho_x_vy=rho(0, 3),
-            rho_y_vx=rho(1, 2),
-            rho_y_vy=rho(1, 3),
-            rho_vx_vy=rho(2, 3),
-        )
+            rhos.append(round(max(-1.0, min(1.0, r)) * RHO_SCALE) / RHO_SCALE)
+        mm = [v * 1000.0 for v in std]
+        try:  # to half precision, all four at once; one too large for a half is +inf
+            stds: tuple[float, ...] = _F16X4.unpack(_F16X4.pack(*mm))
+        except OverflowError:
+            stds = tuple(_to_half(v) for v in mm)
+        return cls(*stds, *rhos)
 
     def to_matrix_m(self) -> tuple[tuple[float, float, float, float], ...]:
         """The symmetric 4x4 covariance in m and m/s."""

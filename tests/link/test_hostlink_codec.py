@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import struct
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -562,3 +563,43 @@ def test_plan_id_is_the_crc32_of_the_plan() -> None:
 
 def test_golden_table_is_importable_here() -> None:
     assert "telemetry" in GOLDEN_HEX
+
+
+def _from_matrix_reference(cov: list[list[float]]) -> StateCovariance:
+    """The plain definition: every std to an IEEE half in mm (+inf when too large), every
+    correlation clipped to [-1, 1] and rounded to 1/32767; 0 for a zero-variance axis."""
+    std = [math.sqrt(cov[i][i]) for i in range(4)]
+
+    def half(v: float) -> float:
+        try:
+            out: float = struct.unpack(">e", struct.pack(">e", v))[0]
+        except OverflowError:
+            out = math.inf
+        return out
+
+    def rho(i: int, j: int) -> float:
+        if std[i] == 0.0 or std[j] == 0.0:
+            return 0.0
+        return round(max(-1.0, min(1.0, cov[i][j] / (std[i] * std[j]))) * 32767) / 32767
+
+    return StateCovariance(*(half(s * 1000.0) for s in std),
+                           *(rho(i, j) for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3),
+                                                    (2, 3))))
+
+
+_STD_M = st.one_of(st.floats(0.0, 80.0), st.sampled_from([65.504, 65.51, 65.5199, 65.52, 70.0]))
+
+
+@given(st.lists(_STD_M, min_size=4, max_size=4),
+       st.lists(st.floats(-1.2, 1.2), min_size=6, max_size=6))
+def test_covariance_from_a_matrix_is_the_plain_definition(stds: list[float],
+                                                          rhos: list[float]) -> None:
+    # stds up to 80 m: past the largest half (65504 mm), and around where it rounds to inf
+    r = iter(rhos)
+    corr = [[1.0] * 4 for _ in range(4)]
+    for i in range(4):
+        for j in range(i + 1, 4):
+            corr[i][j] = corr[j][i] = next(r)
+    cov = [[corr[i][j] * stds[i] * stds[j] for j in range(4)] for i in range(4)]
+    assert StateCovariance.from_matrix_m(cov) == _from_matrix_reference(cov)
+    assert StateCovariance.from_matrix_m(np.array(cov)) == _from_matrix_reference(cov)

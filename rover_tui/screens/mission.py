@@ -18,7 +18,7 @@ with the nav core's ``validate``; when the text is valid the step list, the plot
 ``mission`` follow it, otherwise the list keeps the last valid mission and is marked
 stale and the issues panel lists every problem (selecting one moves the cursor to its
 line). Structured edits (add, edit, delete, move a step) are checked by
-``widgets.step_form`` before they are applied, then rewrite the YAML with
+``host.step_form`` before they are applied, then rewrite the YAML with
 ``dump_mission`` as one undoable edit. The screen never touches the link: an upload is a
 message, its progress comes back through :meth:`MissionScreen.show_upload_status`.
 
@@ -43,6 +43,7 @@ from textual.widgets import Static, Tab, Tabs
 
 from rover_tui.errors import Issue
 from rover_tui.host.drafts import DraftStore, MissionFileError, YamlFolder
+from rover_tui.host.formatting import step_kind
 from rover_tui.host.mission_check import (
     check_mission_text,
     new_mission_text,
@@ -50,15 +51,7 @@ from rover_tui.host.mission_check import (
     plan_for,
     verdict_text,
 )
-from rover_tui.nav.mission import Mission, Plan, Step, dump_mission
-from rover_tui.nav.site import Site
-from rover_tui.screens.mission_files import MissionFileActions
-from rover_tui.widgets.footer import EstopFirst, OperatorFooter
-from rover_tui.widgets.formatting import step_kind
-from rover_tui.widgets.issues_panel import IssuesPanel
-from rover_tui.widgets.site_plot import SitePlot
-from rover_tui.widgets.step_editor import StepEditor, StepKindPicker
-from rover_tui.widgets.step_form import (
+from rover_tui.host.step_form import (
     StepKind,
     delete_step,
     edit_problems,
@@ -66,6 +59,13 @@ from rover_tui.widgets.step_form import (
     move_step,
     replace_step,
 )
+from rover_tui.nav.mission import Mission, Plan, Step, dump_mission
+from rover_tui.nav.site import Site
+from rover_tui.screens.mission_files import MissionFileActions
+from rover_tui.widgets.footer import EstopFirst, OperatorFooter
+from rover_tui.widgets.issues_panel import IssuesPanel
+from rover_tui.widgets.site_plot import SitePlot
+from rover_tui.widgets.step_editor import StepEditor, StepKindPicker
 from rover_tui.widgets.step_list import StepList
 from rover_tui.widgets.upload_status import UploadState, UploadStatus, UploadStatusBar
 from rover_tui.widgets.yaml_editor import YamlEditor

@@ -29,10 +29,10 @@ from textual.widgets import DataTable, Static
 
 from rover_tui.errors import ConfigError, Issue
 from rover_tui.host.drafts import YamlFolder
+from rover_tui.host.formatting import MM_DIGITS, number
 from rover_tui.nav.site import Site, load_site
 from rover_tui.widgets.file_dialogs import OpenFileDialog
 from rover_tui.widgets.footer import EstopFirst, OperatorFooter
-from rover_tui.widgets.formatting import MM_DIGITS, number
 from rover_tui.widgets.gdop_map import GdopGrade, GdopMap, legend_text
 from rover_tui.widgets.issues_panel import IssuesPanel
 

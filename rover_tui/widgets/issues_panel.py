@@ -15,7 +15,7 @@ from textual.widgets import OptionList
 from textual.widgets.option_list import Option
 
 from rover_tui.errors import Issue
-from rover_tui.widgets.formatting import issue_location
+from rover_tui.host.formatting import issue_location
 
 __all__ = ["IssuesPanel"]
 

@@ -18,10 +18,7 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Button, Input, Label, OptionList, Static
 from textual.widgets.option_list import Option
 
-from rover_tui.nav.mission import Mission, SiteLike, Step
-from rover_tui.widgets.file_dialogs import DIALOG_CSS
-from rover_tui.widgets.footer import ESTOP_BINDING, EstopFirstModal, OperatorFooter
-from rover_tui.widgets.step_form import (
+from rover_tui.host.step_form import (
     FIELDS,
     KINDS,
     StepCheck,
@@ -29,6 +26,9 @@ from rover_tui.widgets.step_form import (
     check_step,
     initial_values,
 )
+from rover_tui.nav.mission import Mission, SiteLike, Step
+from rover_tui.widgets.file_dialogs import DIALOG_CSS
+from rover_tui.widgets.footer import ESTOP_BINDING, EstopFirstModal, OperatorFooter
 
 __all__ = ["StepEditor", "StepKindPicker"]
 

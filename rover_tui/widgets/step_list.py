@@ -17,8 +17,8 @@ from textual.message import Message
 from textual.reactive import reactive
 from textual.widgets import DataTable
 
+from rover_tui.host.formatting import step_kind, step_speed_text, step_value_text
 from rover_tui.nav.mission import Mission
-from rover_tui.widgets.formatting import step_kind, step_speed_text, step_value_text
 
 __all__ = ["StepList"]
 

@@ -11,6 +11,24 @@ import pytest
 
 from rover_tui.errors import Issue
 from rover_tui.host.drafts import DRAFT_NAME, DraftStore, MissionFileError, YamlFolder
+from rover_tui.host.formatting import (
+    issue_location,
+    number,
+    step_kind,
+    step_speed_text,
+    step_value_text,
+)
+from rover_tui.host.step_form import (
+    FIELDS,
+    KINDS,
+    check_step,
+    delete_step,
+    edit_problems,
+    initial_values,
+    insert_step,
+    move_step,
+    replace_step,
+)
 from rover_tui.nav.mission import (
     DEFAULT_SPEED_M_S,
     Forward,
@@ -22,24 +40,6 @@ from rover_tui.nav.mission import (
 )
 from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.nav.types import Pose2D
-from rover_tui.widgets.formatting import (
-    issue_location,
-    number,
-    step_kind,
-    step_speed_text,
-    step_value_text,
-)
-from rover_tui.widgets.step_form import (
-    FIELDS,
-    KINDS,
-    check_step,
-    delete_step,
-    edit_problems,
-    initial_values,
-    insert_step,
-    move_step,
-    replace_step,
-)
 from rover_tui.widgets.upload_status import (
     UploadState,
     UploadStatus,

@@ -22,6 +22,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from rover_tui.errors import Issue
+from rover_tui.host.formatting import (
+    CM_DIGITS,
+    DEG_DIGITS,
+    S_DIGITS,
+    SPEED_DIGITS,
+    StepKind,
+    number,
+)
 from rover_tui.nav.mission import (
     MAX_COORD_CM,
     MAX_FORWARD_CM,
@@ -39,14 +47,6 @@ from rover_tui.nav.mission import (
     Turn,
     Wait,
     check_mission,
-)
-from rover_tui.widgets.formatting import (
-    CM_DIGITS,
-    DEG_DIGITS,
-    S_DIGITS,
-    SPEED_DIGITS,
-    StepKind,
-    number,
 )
 
 __all__ = [

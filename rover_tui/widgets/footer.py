@@ -24,7 +24,6 @@ from textual.app import ComposeResult
 from textual.binding import ActiveBinding, Binding
 from textual.screen import ModalScreen, Screen
 from textual.widgets import Footer
-from textual.widgets._footer import FooterKey  # not re-exported by textual.widgets
 
 __all__ = [
     "COMPACT_COLS",
@@ -103,7 +102,8 @@ class OperatorFooter(Footer):
 
     def compose(self) -> ComposeResult:
         for widget in super().compose():  # as Footer composes them, the e-stop marked
-            if isinstance(widget, FooterKey) and widget.key == ESTOP_KEY:
+            # a FooterKey, by what it shows (Textual does not export the class)
+            if getattr(widget, "key", None) == ESTOP_KEY:
                 widget.add_class("-estop")
             yield widget
 

@@ -1,129 +1,21 @@
-"""A small YAML node walker for the rover config: typed values with file and line.
+"""The rover config's readers on the shared YAML walker: paths and serial ports, sections.
 
-It owns the step from ``yaml.compose`` nodes to Python values for ``rover.config``, so
-that every problem in a hand-written config can name its file, line and dotted field
-(``devices.rcm.baud``) and all problems are reported at once (``errors.Issue``). It knows
-nothing about what the fields mean; ``rover.config`` does.
+``rover_tui.yaml_walk`` turns nodes into typed values with file and line; this module
+adds what only the rover config has (paths relative to its file, ``url``/``baud`` ports,
+flat sections of typed keys). ``Walker`` and ``kind_of`` are re-exported for
+``rover.config``.
 """
 
 from __future__ import annotations
 
-import difflib
-import math
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from rover_tui.errors import Issue
+from rover_tui.yaml_walk import Walker, kind_of
 
-
-def kind_of(node: yaml.Node, value: Any = None) -> str:
-    """How a node looks to a person ("a mapping", "str 'abc'")."""
-    if isinstance(node, yaml.MappingNode):
-        return "a mapping"
-    if isinstance(node, yaml.SequenceNode):
-        return "a list"
-    return "nothing (null)" if value is None else f"{type(value).__name__} {value!r}"
-
-
-class Walker:
-    """Collects ``Issue``s while reading typed values out of a node tree."""
-
-    def __init__(self, filename: str) -> None:
-        self.filename = filename
-        self.issues: list[Issue] = []
-        self._ctor = yaml.constructor.SafeConstructor()
-
-    def issue(self, message: str, node: yaml.Node | None, field: str | None) -> None:
-        line = node.start_mark.line + 1 if node is not None else None
-        self.issues.append(Issue(message, file=self.filename, line=line, field=field))
-
-    def scalar(self, node: yaml.Node) -> Any:
-        return self._ctor.construct_object(node) if isinstance(node, yaml.ScalarNode) else node
-
-    def mapping(
-        self, node: yaml.Node, path: str, allowed: tuple[str, ...] | None
-    ) -> dict[str, tuple[yaml.Node, yaml.Node]]:
-        """{key: (key node, value node)}; unknown and duplicate keys are reported."""
-        if not isinstance(node, yaml.MappingNode):
-            self.issue(f"expected a mapping; got {kind_of(node, self.scalar(node))}", node, path)
-            return {}
-        out: dict[str, tuple[yaml.Node, yaml.Node]] = {}
-        for k, v in node.value:
-            key = str(self.scalar(k)) if isinstance(k, yaml.ScalarNode) else "?"
-            sub = f"{path}.{key}" if path else key
-            if allowed is not None and key not in allowed:
-                near = difflib.get_close_matches(key, allowed, n=1)
-                hint = f" (did you mean '{near[0]}'?)" if near else ""
-                self.issue(
-                    f"unknown key {key!r}{hint}; expected one of: {', '.join(allowed)}", k, sub
-                )
-                continue
-            if key in out:
-                self.issue(f"duplicate key {key!r}", k, sub)
-                continue
-            out[key] = (k, v)
-        return out
-
-    def number(
-        self, node: yaml.Node, path: str, lo: float = -math.inf, hi: float = math.inf
-    ) -> float | None:
-        v = self.scalar(node)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.issue(f"expected a finite number; got {kind_of(node, v)}", node, path)
-            return None
-        if not lo <= v <= hi:
-            self.issue(f"expected {lo:g}..{hi:g}; got {v!r}", node, path)
-            return None
-        return float(v)
-
-    def integer(
-        self, node: yaml.Node, path: str, lo: int | None = None, hi: int | None = None
-    ) -> int | None:
-        v = self.scalar(node)
-        if isinstance(v, bool) or not isinstance(v, int):
-            self.issue(f"expected an integer; got {kind_of(node, v)}", node, path)
-            return None
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
-            self.issue(f"expected {lo}..{hi}; got {v}", node, path)
-            return None
-        return v
-
-    def string(self, node: yaml.Node, path: str, choices: tuple[str, ...] = ()) -> str | None:
-        v = self.scalar(node)
-        if not isinstance(v, str) or not v:
-            self.issue(f"expected a non-empty string; got {kind_of(node, v)}", node, path)
-            return None
-        if choices and v not in choices:
-            self.issue(f"expected one of {', '.join(choices)}; got {v!r}", node, path)
-            return None
-        return v
-
-    def boolean(self, node: yaml.Node, path: str) -> bool | None:
-        v = self.scalar(node)
-        if not isinstance(v, bool):
-            self.issue(f"expected true or false; got {kind_of(node, v)}", node, path)
-            return None
-        return v
-
-    def optional_string(self, node: yaml.Node, path: str) -> str | None:
-        """A string, or None for a YAML null (no issue)."""
-        if isinstance(node, yaml.ScalarNode) and self.scalar(node) is None:
-            return None
-        return self.string(node, path)
-
-    def overrides(self, node: yaml.Node, path: str, fields: tuple[str, ...]
-                  ) -> tuple[tuple[str, float, int], ...]:
-        """A mapping of numeric parameter overrides: ((name, value, line), ...)."""
-        out: list[tuple[str, float, int]] = []
-        for key, (k, v) in self.mapping(node, path, fields).items():
-            value = self.scalar(v)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                self.issue(f"expected a number; got {kind_of(v, value)}", v, f"{path}.{key}")
-                continue
-            out.append((key, value, k.start_mark.line + 1))
-        return tuple(out)
+__all__ = ["Reader", "Walker", "kind_of", "section"]
 
 
 class Reader:

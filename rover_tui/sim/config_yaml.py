@@ -7,7 +7,6 @@ key or value it is about. Type errors are found here; range checks are
 
 from __future__ import annotations
 
-import difflib
 import math
 from typing import Any
 
@@ -23,6 +22,7 @@ from rover_tui.sim.config import (
     SimConfig,
     site_problems,
 )
+from rover_tui.yaml_walk import Walker, kind_of
 
 _INT_FIELDS = ("seed", "pii", "rcm_baud", "imu_rate_hz", "imu_baud")
 _NLOS_KEYS = ("anchor", "bias_mm", "from_s", "to_s", "sigma_mm")
@@ -30,101 +30,23 @@ _FAULT_KEYS = ("device", "unplug_at_s", "replug_at_s")
 _START_KEYS = ("x_cm", "y_cm", "heading_deg")
 
 
-def _kind(node: yaml.Node, value: Any = None) -> str:
-    if isinstance(node, yaml.MappingNode):
-        return "a mapping"
-    if isinstance(node, yaml.SequenceNode):
-        return "a list"
-    return "nothing (null)" if value is None else f"{type(value).__name__} {value!r}"
+def _mapping(w: Walker, node: yaml.Node, path: str, allowed: tuple[str, ...] | None
+             ) -> dict[str, tuple[yaml.Node, yaml.Node]] | None:
+    """``w.mapping``, or None when ``node`` is no mapping at all (reported by it)."""
+    items = w.mapping(node, path, allowed)
+    return items if isinstance(node, yaml.MappingNode) else None
 
 
-class _Walker:
-    def __init__(self, filename: str) -> None:
-        self.filename = filename
-        self.issues: list[Issue] = []
-        self.lines: dict[str, int] = {}
-        self._ctor = yaml.constructor.SafeConstructor()
-
-    def issue(self, message: str, node: yaml.Node, field: str) -> None:
-        line = node.start_mark.line + 1
-        self.issues.append(Issue(message, file=self.filename, line=line, field=field))
-
-    def note(self, path: str, node: yaml.Node) -> None:
-        self.lines.setdefault(path, node.start_mark.line + 1)
-
-    def scalar(self, node: yaml.Node) -> Any:
-        return self._ctor.construct_object(node) if isinstance(node, yaml.ScalarNode) else node
-
-    def number(self, node: yaml.Node, path: str) -> float | None:
-        self.note(path, node)
-        v = self.scalar(node)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.issue(f"expected a finite number; got {_kind(node, v)}", node, path)
-            return None
-        return float(v)
-
-    def integer(self, node: yaml.Node, path: str) -> int | None:
-        self.note(path, node)
-        v = self.scalar(node)
-        if isinstance(v, bool) or not isinstance(v, int):
-            self.issue(f"expected an integer; got {_kind(node, v)}", node, path)
-            return None
-        return v
-
-    def mapping(
-        self, node: yaml.Node, path: str, allowed: tuple[str, ...] | None
-    ) -> list[tuple[yaml.Node, yaml.Node, str]] | None:
-        """(key node, value node, key text) of a mapping; unknown keys are reported."""
-        if not isinstance(node, yaml.MappingNode):
-            self.issue(f"expected a mapping; got {_kind(node, self.scalar(node))}", node, path)
-            return None
-        out: list[tuple[yaml.Node, yaml.Node, str]] = []
-        seen: set[str] = set()
-        for k, v in node.value:
-            key = str(self.scalar(k)) if isinstance(k, yaml.ScalarNode) else None
-            sub = f"{path}.{key}" if path else str(key)
-            if key is None or (allowed is not None and key not in allowed):
-                near = difflib.get_close_matches(str(key), allowed or (), n=1)
-                hint = f" (did you mean '{near[0]}'?)" if near else ""
-                self.issue(f"unknown key {key!r}{hint}; expected one of: "
-                           f"{', '.join(allowed or ())}", k, sub)
-                continue
-            if key in seen:
-                self.issue(f"duplicate key '{key}'", k, sub)
-                continue
-            seen.add(key)
-            self.note(sub, k)
-            out.append((k, v, key))
-        return out
-
-    def sequence(self, node: yaml.Node, path: str) -> list[yaml.Node] | None:
-        self.note(path, node)
-        if not isinstance(node, yaml.SequenceNode):
-            self.issue(f"expected a list; got {_kind(node, self.scalar(node))}", node, path)
-            return None
-        return list(node.value)
-
-    def required(
-        self, node: yaml.Node, items: list[tuple[yaml.Node, yaml.Node, str]], path: str,
-        keys: tuple[str, ...],
-    ) -> bool:
-        have = {key for _, _, key in items}
-        missing = [k for k in keys if k not in have]
-        for k in missing:
-            self.issue(f"missing required key '{k}'", node, f"{path}.{k}")
-        return not missing
-
-
-def _field(w: _Walker, name: str, node: yaml.Node) -> Any:
+def _field(w: Walker, name: str, node: yaml.Node) -> Any:
     """The typed value of one top-level key, or None after reporting an issue."""
     if name in _INT_FIELDS:
         return w.integer(node, name)
     if name == "range_bias_mm":
-        items = w.mapping(node, name, None)
+        items = _mapping(w, node, name, None)
         if items is None:
             return None
         pairs: list[tuple[int, float]] = []
-        for k, v, _ in items:
+        for k, v in items.values():
             aid = w.integer(k, f"{name}.{w.scalar(k)}")
             bias = w.number(v, f"{name}.{w.scalar(k)}")
             if aid is not None and bias is not None:
@@ -152,10 +74,10 @@ def _field(w: _Walker, name: str, node: yaml.Node) -> Any:
         gains = [w.number(n, f"{name}[{i}]") for i, n in enumerate(seq)]
         return None if any(g is None for g in gains) else tuple(gains)
     if name == "start":
-        items = w.mapping(node, name, _START_KEYS)
+        items = _mapping(w, node, name, _START_KEYS)
         if items is None or not w.required(node, items, name, _START_KEYS):
             return None
-        vals = {key: w.number(v, f"{name}.{key}") for _, v, key in items}
+        vals = {key: w.number(v, f"{name}.{key}") for key, (_, v) in items.items()}
         if any(v is None for v in vals.values()):
             return None
         return Pose2D(vals["x_cm"] / 100.0, vals["y_cm"] / 100.0,  # type: ignore[operator]
@@ -163,7 +85,7 @@ def _field(w: _Walker, name: str, node: yaml.Node) -> Any:
     return w.number(node, name)
 
 
-def _list_of(w: _Walker, node: yaml.Node, name: str, keys: tuple[str, ...],
+def _list_of(w: Walker, node: yaml.Node, name: str, keys: tuple[str, ...],
              required: tuple[str, ...], build: Any) -> tuple[Any, ...] | None:
     seq = w.sequence(node, name)
     if seq is None:
@@ -173,17 +95,17 @@ def _list_of(w: _Walker, node: yaml.Node, name: str, keys: tuple[str, ...],
     for i, item in enumerate(seq):
         path = f"{name}[{i}]"
         w.note(path, item)
-        items = w.mapping(item, path, keys)
+        items = _mapping(w, item, path, keys)
         if items is None or not w.required(item, items, path, required):
             ok = False
             continue
-        value = build(w, path, {key: v for _, v, key in items})
+        value = build(w, path, {key: v for key, (_, v) in items.items()})
         ok = ok and value is not None
         out.append(value)
     return tuple(out) if ok else None
 
 
-def _nlos(w: _Walker, path: str, n: dict[str, yaml.Node]) -> NlosEpisode | None:
+def _nlos(w: Walker, path: str, n: dict[str, yaml.Node]) -> NlosEpisode | None:
     anchor = w.integer(n["anchor"], f"{path}.anchor")
     nums = {k: w.number(n[k], f"{path}.{k}") for k in ("bias_mm", "from_s", "to_s", "sigma_mm")
             if k in n}
@@ -192,11 +114,11 @@ def _nlos(w: _Walker, path: str, n: dict[str, yaml.Node]) -> NlosEpisode | None:
     return NlosEpisode(anchor, **nums)  # type: ignore[arg-type]
 
 
-def _fault(w: _Walker, path: str, n: dict[str, yaml.Node]) -> Fault | None:
+def _fault(w: Walker, path: str, n: dict[str, yaml.Node]) -> Fault | None:
     device = w.scalar(n["device"])
     w.note(f"{path}.device", n["device"])
     if device not in ("rcm", "imu"):
-        w.issue(f"expected rcm or imu; got {_kind(n['device'], device)}", n["device"],
+        w.issue(f"expected rcm or imu; got {kind_of(n['device'], device)}", n["device"],
                 f"{path}.device")
         return None
     unplug = w.number(n["unplug_at_s"], f"{path}.unplug_at_s")
@@ -208,7 +130,7 @@ def _fault(w: _Walker, path: str, n: dict[str, yaml.Node]) -> Fault | None:
     return None if unplug is None else Fault(device, unplug, replug)
 
 
-def _line_of(w: _Walker, field: str | None) -> int | None:
+def _line_of(w: Walker, field: str | None) -> int | None:
     path = field or ""
     while path:
         if path in w.lines:
@@ -226,11 +148,10 @@ def parse(text: str, filename: str, site: Site | None) -> SimConfig:
         line = mark.line + 1 if mark is not None else None
         problem = getattr(exc, "problem", None) or str(exc)
         raise ConfigError(Issue(f"not valid YAML: {problem}", file=filename, line=line)) from exc
-    w = _Walker(filename)
+    w = Walker(filename)
     values: dict[str, Any] = {}
     if root is not None:
-        items = w.mapping(root, "", FIELD_NAMES)
-        for _, node, key in items or ():
+        for key, (_, node) in w.mapping(root, "", FIELD_NAMES).items():
             value = _field(w, key, node)
             if value is not None:
                 values[key] = None if key == "anchors_in_range" and value == () else value

@@ -9,10 +9,11 @@ until the position is reached, turn turns with the IMU) made safe and observable
 - ``update`` is called every control cycle (10 Hz in the runner, and sooner when
   ``next_update_s`` asks: every 20 ms close to a stop, a turn's end or a nudge) with the
   latest estimate and sensor health; IMU yaw samples come through ``on_imu`` as they are
-  read (or as ``update``'s ``imu_yaw_rad``). The command is STOP in every state but RUNNING, and STOP on the same
-  update that a fault is found: no valid position for ``position_timeout_s`` (forward legs),
-  IMU silent for ``imu_timeout_s`` (forward and turn legs), a step over its timeout, an
-  overshoot past ``max_overshoot_m`` or a rover more than ``max_cross_track_m`` off its line.
+  read (or as ``update``'s ``imu_yaw_rad``). The command is STOP in every state but
+  RUNNING, and STOP on the same update that a fault is found: no valid position for
+  ``position_timeout_s`` (forward legs), IMU silent for ``imu_timeout_s`` (forward and turn
+  legs), a step over its timeout, an overshoot past ``max_overshoot_m`` or a rover more
+  than ``max_cross_track_m`` off its line.
 - Legs have absolute targets (``mission.plan_path``), so pausing and resuming continues
   towards the same point, and errors do not accumulate from leg to leg.
 - How a forward leg or a turn is driven, cycle by cycle, is ``executor_legs`` (a leg run per

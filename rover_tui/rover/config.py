@@ -38,7 +38,8 @@ from rover_tui.nav.control import ControlParams
 from rover_tui.nav.ekf import ENGINES, EkfParams
 from rover_tui.nav.executor import ExecutorParams
 from rover_tui.nav.ranging import POLICIES
-from rover_tui.rover.yaml_walk import Reader, Walker, section
+from rover_tui.rover.yaml_walk import Reader, section
+from rover_tui.yaml_walk import Walker
 
 FILTER_KINDS = ("ekf", "thesis")
 XBEE_MODES = {"transparent": 0, "api1": 1, "api2": 2}

@@ -6,10 +6,10 @@ clock) and a ``MotorDriver``. One thread, no busy waiting, and as few wake-ups a
 ranging schedule allows, because on a small ARM (and on a VM) every wake-up costs more
 than the work it does: the caches are cold after a sleep.
 
-Every control tick (``control_hz``, and sooner when the core's executor asks for it
-near a stop or a turn's end: ``RoverCore.next_tick_s``) the loop reads the devices without waiting (the RCM,
-the IMU, whose samples carry their own time, and a host link without a descriptor; one
-with a descriptor is read whenever it has bytes), lets the RCM session
+Every control tick (``control_hz``, and sooner when the core's executor asks for it near a
+stop or a turn's end: ``RoverCore.next_tick_s``) the loop reads the devices without
+waiting (the RCM, the IMU, whose samples carry their own time, and a host link without a
+descriptor; one with a descriptor is read whenever it has bytes), lets the RCM session
 send its next request (written at once: its send time is the range's time base), ticks
 the core (filter, executor, telemetry) and writes the motors. Between ticks it sleeps in
 ``select()`` until the next tick, the core's next device timeout or a port's reconnect
@@ -118,8 +118,9 @@ class RealtimeLoop:
     """See the module docstring. ``ports``: "rcm", "imu" (PolledLinks), "host"."""
 
     def __init__(self, core: RoverCore, ports: Mapping[str, Any], motors: MotorDriver, *,
-                 control_hz: float = DEFAULT_CONTROL_HZ, clock: Callable[[], float] = time.monotonic,
-                 poll_s: float = 0.005, select_fn: Callable[..., Any] = select.select,
+                 control_hz: float = DEFAULT_CONTROL_HZ,
+                 clock: Callable[[], float] = time.monotonic, poll_s: float = 0.005,
+                 select_fn: Callable[..., Any] = select.select,
                  sleep_fn: Callable[[float], None] = time.sleep) -> None:
         self.core = core
         self.ports = dict(ports)

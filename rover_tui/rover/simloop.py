@@ -4,7 +4,8 @@ This module owns the simulated counterpart of ``RealtimeLoop``. It drives the sa
 ``RoverCore`` with the same ``link.transport.PolledLink`` ports (opened through
 ``SimRig.open_port``, so an unplugged simulated cable is lost and re-opened exactly like a
 USB adapter), but time is the rig's ``VirtualClock``: each step jumps to the earliest of
-the next control tick (or the sooner one the executor asks for, ``RoverCore.next_tick_s``), the core's next device timeout, a port's reconnect time and, with
+the next control tick (or the sooner one the executor asks for, ``RoverCore.next_tick_s``),
+the core's next device timeout, a port's reconnect time and, with
 ``ranging.schedule: reply``, the RCM's next complete frame (not before its RANGE_INFO can
 be in, as the realtime loop does). There it advances the world (``SimRig.advance_to``),
 reads what arrived (at a tick every port, as the realtime loop does: the IMU's samples

@@ -2,8 +2,7 @@
 
 ``rover_tui.yaml_walk`` turns nodes into typed values with file and line; this module
 adds what only the rover config has (paths relative to its file, ``url``/``baud`` ports,
-flat sections of typed keys). ``Walker`` and ``kind_of`` are re-exported for
-``rover.config``.
+flat sections of typed keys).
 """
 
 from __future__ import annotations
@@ -13,9 +12,7 @@ from typing import Any
 
 import yaml
 
-from rover_tui.yaml_walk import Walker, kind_of
-
-__all__ = ["Reader", "Walker", "kind_of", "section"]
+from rover_tui.yaml_walk import Walker
 
 
 class Reader:

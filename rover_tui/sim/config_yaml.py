@@ -1,8 +1,9 @@
-"""The YAML walker behind ``config.parse_sim_config``: nodes to typed values, with lines.
+"""The sim config file behind ``config.parse_sim_config``: its fields on the shared walker.
 
-It uses ``yaml.compose`` (not ``safe_load``) so that every issue can name the line of the
-key or value it is about. Type errors are found here; range checks are
-``config.config_problems``, re-raised with the line of the field they name.
+``rover_tui.yaml_walk`` reads ``yaml.compose`` nodes (not ``safe_load``) so that every issue
+can name the line of the key or value it is about, and remembers each field's line. Type
+errors are found here; range checks are ``config.config_problems``, re-raised with the
+line of the field they name.
 """
 
 from __future__ import annotations
@@ -116,7 +117,6 @@ def _nlos(w: Walker, path: str, n: dict[str, yaml.Node]) -> NlosEpisode | None:
 
 def _fault(w: Walker, path: str, n: dict[str, yaml.Node]) -> Fault | None:
     device = w.scalar(n["device"])
-    w.note(f"{path}.device", n["device"])
     if device not in ("rcm", "imu"):
         w.issue(f"expected rcm or imu; got {kind_of(n['device'], device)}", n["device"],
                 f"{path}.device")

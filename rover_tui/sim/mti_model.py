@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from rover_tui.link.xbus import MtData2, OutputConfigEntry, Xdi
+from rover_tui.link.xbus import OutputConfigEntry, Xdi
 from rover_tui.sim.config import IMU_MAX_RATE_HZ, SimConfig
 from rover_tui.sim.noise import NoiseBank
 from rover_tui.sim.world import TruthState
@@ -266,15 +266,10 @@ class ImuSampler:
         return (math.degrees(truth.heading_rad) - self._offset_deg
                 + self._drift_deg_s * since_power_up_s)
 
-    def sample(self, truth: TruthState, since_power_up_s: float, due: tuple[OutputItem, ...],
-               layout: tuple[int, ...], packet_counter: int, sample_time_fine: int) -> MtData2:
-        values = self.values(truth, since_power_up_s, due, packet_counter, sample_time_fine)
-        return MtData2(**values, layout=layout)
-
     def values(self, truth: TruthState, since_power_up_s: float, due: tuple[OutputItem, ...],
                packet_counter: int, sample_time_fine: int) -> dict[str, Any]:
-        """The MtData2 fields of one sample by name (``sample`` without the message; the
-        device packs them straight into a frame with an ``MtData2Packer``)."""
+        """The MtData2 fields of one sample by name (the device packs them straight into a
+        frame with an ``MtData2Packer``)."""
         values: dict[str, Any] = {}
         heading_deg = math.degrees(truth.heading_rad)
         yaw_deg = heading_deg - self._offset_deg + self._drift_deg_s * since_power_up_s  # true

@@ -170,10 +170,10 @@ def test_the_default_checkpoint_step_matches_a_fine_integration_within_microns()
     # A command every 0.1 s (a 10 Hz loop keeps the motors in a transient all the time):
     # driving with corrections, turning in place, stops and creeping. The default step
     # must stay within 10 um / 1 arcsec of a 0.5 ms reference (measured: ~1 um).
-    def trajectory(step_s: float) -> list[tuple[float, float, float]]:
+    def trajectory(step_s: float | None) -> list[tuple[float, float, float]]:
         clock = VirtualClock()
-        w = SimWorld(DEFAULT_SITE, SimConfig(seed=1), Pose2D(0.0, 1.0, 0.0), clock,
-                     max_step_s=step_s)
+        step = {} if step_s is None else {"max_step_s": step_s}  # None: the default
+        w = SimWorld(DEFAULT_SITE, SimConfig(seed=1), Pose2D(0.0, 1.0, 0.0), clock, **step)
         out = []
         for k in range(300):
             phase = (k // 50) % 3
@@ -189,6 +189,6 @@ def test_the_default_checkpoint_step_matches_a_fine_integration_within_microns()
         return out
 
     ref = trajectory(0.0005)
-    got = trajectory(SimWorld.__init__.__kwdefaults__["max_step_s"])
+    got = trajectory(None)
     assert max(math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(ref, got)) < 10e-6
     assert max(abs(a[2] - b[2]) for a, b in zip(ref, got)) < math.radians(1 / 3600)

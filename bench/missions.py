@@ -18,13 +18,13 @@ Part 2 (runner cost, as on the BeagleBone): the runner in hardware mode (``rover
 pseudo-terminals by the simulator's pty bridge (``python -m rover_tui.sim.cli``) in
 another process, the motors written to a fake sysfs tree the bridge mirrors into the
 world, and this process as the operator on a third pty (transparent XBee). A ~30 s
-straight mission; the runner's CPU (utime + stime from /proc) over the mission's wall time
-is its share of one core (the bar). With it, from the run log: control ticks/s and
-ranges/s in that window. For comparison: a 40 cm square (four stops and four turns, where
-the executor asks for 50 Hz ticks), the straight mission with ``ranging.schedule: reply``
-(a request on every reply, the radio's rate, one more wake-up per range; the default
-``tick`` sends one per control tick), and with the simulator in the runner's process
-(``--sim --speed realtime``). Also the runner's start-up time (spawn to first heartbeat
+straight mission; the runner's CPU (the scheduler's per-thread sums from /proc) over the
+mission's wall time is its share of one core (the bar). With it, from the run log: control
+ticks/s and ranges/s in that window. For comparison: a 40 cm square (four stops and four
+turns, where the executor asks for 50 Hz ticks), the straight mission with
+``ranging.schedule: reply`` (a request on every reply, the radio's rate, one more wake-up
+per range; the default ``tick`` sends one per control tick), and with the simulator in the
+runner's process (``--sim --speed realtime``). Also the runner's start-up time (spawn to first heartbeat
 on the link) and peak RSS (VmHWM).
 
 Bars (PASS/FAIL, exit status 1 if any fails): median stop error <= 1.0 cm, p95 <= 2.5 cm,
@@ -36,7 +36,10 @@ shared machine are noisy, so CPU time (not wall time) is what is compared.
 interpreter (the floor under any Python loop at that rate), then Part 2's runner at
 control 10, 20 and 50 Hz, with the IMU at 100 and 50 Hz, and idle (no mission; with and
 without the telemetry and range streams), in alternating rounds (a VM's
-run-to-run noise is ~20 %: compare medians of alternating runs, never one pair).
+run-to-run noise is ~20 %: compare medians of alternating runs, never one pair); then the
+pages of memory the runner touches per tick (root only) and the extra CPU a page costs when
+it is touched cold, right after a sleep: a large part of why a tick after a 100 ms sleep
+costs several times what the same work costs in the simulator's warm loop.
 """
 
 from __future__ import annotations
@@ -160,8 +163,16 @@ def table(rows: dict[str, dict[str, list[float]]]) -> dict[str, float]:
 
 # -- part 2 ---------------------------------------------------------------------------------
 def proc_cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
+    """CPU time of the process's live threads (the runner's live as long as it does): the
+    scheduler's nanosecond sums (``/proc/PID/task/*/schedstat``), else utime + stime from
+    ``/proc/PID/stat``, which count in 10 ms clock ticks (±0.07 % of a core over a 15 s
+    window)."""
+    try:
+        return sum(int((t / "schedstat").read_text().split()[0])
+                   for t in Path(f"/proc/{pid}/task").iterdir()) / 1e9
+    except (OSError, ValueError, IndexError):
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
 
 
 def proc_hwm_mb(pid: int) -> float:
@@ -193,6 +204,41 @@ def mission_text(seconds: float, turns: bool = False) -> str:
         return start + "  - forward: 40\n  - turn: 90\n" * 4
     cm = max(20, round(7.0 * seconds))  # 7 cm/s
     return start + f"  - forward: {cm}\n"
+
+
+class PageProbe:
+    """Pages of memory a process touches in 0.1 s windows (about one control tick): clears
+    the kernel's referenced bits (``/proc/PID/clear_refs``, needs root) and counts them again
+    (``Referenced`` in ``smaps_rollup``) a window later, from 2 s into the run, 20 times.
+    A cold page costs a TLB walk and cache misses after each sleep: on the dev VM ~0.3 us
+    each (``--variants``), so this count explains much of a tick's cost."""
+
+    WINDOW_S = 0.1
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+        self.counts: list[int] = []
+        self._cleared_s: float | None = None
+        self.error = ""
+
+    def step(self, t_s: float) -> None:
+        if self.error or len(self.counts) >= 20 or t_s < 2.0:
+            return
+        try:
+            if self._cleared_s is None:
+                Path(f"/proc/{self.pid}/clear_refs").write_text("1")
+                self._cleared_s = t_s
+            elif t_s >= self._cleared_s + self.WINDOW_S:
+                page_kb = os.sysconf("SC_PAGE_SIZE") // 1024
+                for line in Path(f"/proc/{self.pid}/smaps_rollup").read_text().splitlines():
+                    if line.startswith("Referenced:"):
+                        self.counts.append(int(line.split()[1]) // page_kb)
+                self._cleared_s = None
+        except OSError as e:
+            self.error = str(e)
+
+    def median(self) -> float:
+        return statistics.median(self.counts) if self.counts else math.nan
 
 
 class Operator:
@@ -243,13 +289,15 @@ class Operator:
 def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                        extra_config: str = "", imu_rate_hz: int = 100,
                        turns: bool = False, idle: bool = False,
-                       link_extra: str = "") -> dict[str, float]:
+                       link_extra: str = "", pages: bool = False) -> dict[str, float]:
     """The runner alone (hardware mode) against the pty bridge in another process.
     ``runner_prefix``: interpreter options for the runner (e.g. ``-m cProfile -o F``);
     ``extra_config``: more rover config YAML (e.g. ``control_hz: 20``); ``turns``: a
     small square instead of one straight leg (turns and stops: more fine ticks);
     ``idle``: no mission, ``seconds`` of the runner waiting with its devices streaming
-    and the host connected; ``link_extra``: more ``link:`` keys (``, telemetry_hz: 0``)."""
+    and the host connected; ``link_extra``: more ``link:`` keys (``, telemetry_hz: 0``);
+    ``pages``: also count the memory pages the runner touches per tick (``PageProbe``; it
+    disturbs the runner's CPU figure)."""
     plan = encode_plan(parse_mission(mission_text(seconds, turns)))
     with tempfile.TemporaryDirectory(prefix="rover-bench-") as tmp:
         d = Path(tmp)
@@ -278,6 +326,7 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
         runner = subprocess.Popen([sys.executable, *(runner_prefix or ("-m", "rover_tui.rover.cli")),
                                    "--config", str(cfg)], cwd=ROOT, stdout=subprocess.DEVNULL)
         op = Operator(host, plan, upload=not idle)
+        probe = PageProbe(runner.pid) if pages else None
         cpu0 = wall0 = math.nan
         try:
             deadline = time.monotonic() + seconds + 60
@@ -290,6 +339,8 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                         break
                 if op.phase == "running" and math.isnan(cpu0):
                     cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
+                if probe is not None and not math.isnan(cpu0):
+                    probe.step(time.monotonic() - wall0)
             cpu1, wall1 = proc_cpu_s(runner.pid), time.monotonic()
             hwm = proc_hwm_mb(runner.pid)
             ranges_s, ticks_s = log_rates(d / "run.jsonl", wall1 - wall0)
@@ -306,7 +357,8 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
         return {"cpu_pct": 100.0 * (cpu1 - cpu0) / span, "wall_s": span,
                 "ranges_s": ranges_s, "ticks_s": ticks_s,
                 "startup_s": startup, "rss_mb": hwm, "completed": float(op.phase == "done"),
-                "runner_exit": float(runner.returncode)}
+                "runner_exit": float(runner.returncode),
+                **({"pages_per_tick": probe.median()} if probe is not None else {})}
 
 
 def in_process_cost(seconds: float) -> dict[str, float]:
@@ -333,6 +385,30 @@ def idle_loop_cpu_pct(seconds: float = 10.0, hz: float = 50.0) -> float:
     return 100.0 * float(out.stdout) / seconds
 
 
+def cold_page_cost_us(pages: int = 2000, wakeups: int = 50) -> float:
+    """Extra CPU per distinct page touched right after a 10 Hz ``select`` sleep: a loop that
+    reads one byte of each of ``pages`` pages per wake-up, against one that reads as many
+    bytes of one page (the difference over ``pages``, in us)."""
+    code = ("import mmap,select,sys,time,resource\n"
+            "n,k,w=int(sys.argv[1]),int(sys.argv[2]),int(sys.argv[3])\n"
+            "m=mmap.mmap(-1,64<<20)\n"
+            "for i in range(0,64<<20,4096): m[i]=1\n"
+            "idx=[(j*7*4096)%(64<<20) if n else (j*64)%4096 for j in range(k)]\n"
+            "nxt=time.monotonic(); r0=resource.getrusage(resource.RUSAGE_SELF)\n"
+            "for _ in range(w):\n"
+            "    nxt+=0.1; select.select([],[],[],max(0.0,nxt-time.monotonic()))\n"
+            "    s=sum(m[i] for i in idx)\n"
+            "r=resource.getrusage(resource.RUSAGE_SELF)\n"
+            "print((r.ru_utime+r.ru_stime-r0.ru_utime-r0.ru_stime)/w)")
+
+    def per_wake(spread: int) -> float:
+        out = subprocess.run([sys.executable, "-c", code, str(spread), str(pages),
+                              str(wakeups)], capture_output=True, text=True, check=True)
+        return float(out.stdout)
+
+    return 1e6 * (per_wake(1) - per_wake(0)) / pages
+
+
 def variants(seconds: float = 12.0, rounds: int = 3) -> int:
     print(machine())
     print(f"\nempty 50 Hz select loop: {idle_loop_cpu_pct():.2f} % of one core")
@@ -354,6 +430,10 @@ def variants(seconds: float = 12.0, rounds: int = 3) -> int:
     for name, values in got.items():
         runs = ", ".join(f"{v:.2f}" for v in values)
         print(f"  {name:28s} median {statistics.median(values):5.2f}   ({runs})")
+    probe = split_process_cost(seconds, pages=True)
+    print(f"pages the runner touches per 0.1 s of a mission (~1 tick; needs root): "
+          f"{probe['pages_per_tick']:.0f}; a cold page costs "
+          f"{cold_page_cost_us():.2f} us more than a warm one here")
     return 0
 
 

@@ -24,8 +24,8 @@ ticks/s and ranges/s in that window. For comparison: a 40 cm square (four stops 
 turns, where the executor asks for 50 Hz ticks), the straight mission with
 ``ranging.schedule: reply`` (a request on every reply, the radio's rate, one more wake-up
 per range; the default ``tick`` sends one per control tick), and with the simulator in the
-runner's process (``--sim --speed realtime``). Also the runner's start-up time (spawn to first heartbeat
-on the link) and peak RSS (VmHWM).
+runner's process (``--sim --speed realtime``). Also the runner's start-up time (spawn to
+first heartbeat on the link) and peak RSS (VmHWM).
 
 Bars (PASS/FAIL, exit status 1 if any fails): median stop error <= 1.0 cm, p95 <= 2.5 cm,
 cross-track RMSE <= 2 cm, turn error <= 1.5 deg, simulation >= 200x real time, runner CPU
@@ -323,8 +323,9 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
             f"motors: {{sysfs_root: {paths['sysfs']}}}\n"
             f"log: {{path: {d / 'run.jsonl'}}}\n{extra_config}")
         t_spawn = time.monotonic()
-        runner = subprocess.Popen([sys.executable, *(runner_prefix or ("-m", "rover_tui.rover.cli")),
-                                   "--config", str(cfg)], cwd=ROOT, stdout=subprocess.DEVNULL)
+        runner_cmd = runner_prefix or ("-m", "rover_tui.rover.cli")
+        runner = subprocess.Popen([sys.executable, *runner_cmd, "--config", str(cfg)], cwd=ROOT,
+                                  stdout=subprocess.DEVNULL)
         op = Operator(host, plan, upload=not idle)
         probe = PageProbe(runner.pid) if pages else None
         cpu0 = wall0 = math.nan

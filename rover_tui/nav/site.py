@@ -212,8 +212,10 @@ def boundary_problems(boundary: tuple[tuple[float, float], ...]) -> list[str]:
     if problems:
         return problems
     area2 = sum(_orient((0.0, 0.0), boundary[i], boundary[(i + 1) % n]) for i in range(n))
-    if abs(area2) < 1e-12:
+    if abs(area2) < 1e-12 and _collinear(boundary):
         return ["boundary has zero area"]
+    # Before the area: a symmetric bow tie's two lobes cancel to zero area, and "crosses
+    # itself" is what is wrong with it.
     for i in range(n):
         a1, a2 = boundary[i], boundary[(i + 1) % n]
         for j in range(i + 1, n):
@@ -222,7 +224,16 @@ def boundary_problems(boundary: tuple[tuple[float, float], ...]) -> list[str]:
             b1, b2 = boundary[j], boundary[(j + 1) % n]
             if _segments_cross(a1, a2, b1, b2):
                 return [f"boundary is self-intersecting: edge {i + 1} crosses edge {j + 1}"]
+    if abs(area2) < 1e-12:
+        return ["boundary has zero area"]
     return problems
+
+
+def _collinear(points: tuple[tuple[float, float], ...]) -> bool:
+    """Every point is on the line through the first and the one farthest from it."""
+    p0 = points[0]
+    far = max(points, key=lambda p: (p[0] - p0[0]) ** 2 + (p[1] - p0[1]) ** 2)
+    return all(abs(_orient(p0, far, p)) < 1e-12 for p in points)
 
 
 def collinearity_problem(xy_m: NDArray[np.float64]) -> str | None:
@@ -527,12 +538,14 @@ def _line_for(
 
 
 def load_site(path: str | Path) -> Site:
-    """Read and parse a site file; an unreadable file is a :class:`ConfigError` too."""
+    """Read and parse a site file; an unreadable or non-UTF-8 file is a :class:`ConfigError`
+    too (the decode error names the byte offset), as for rover configs and missions."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(Issue(f"cannot read site file: {exc.strerror}", file=str(p))) from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ConfigError(Issue(f"cannot read site file: {reason}", file=str(p))) from exc
     return parse_site(text, filename=str(p))
 
 

@@ -21,6 +21,11 @@ SIGTERM or SIGINT (motors stop, log closed, exit 0). A host that connects gets a
 at once. ``--start`` places the simulated rover (e.g. at a mission's start, so it can be
 started at once); it overrides the sim config's ``start``.
 
+An option the chosen mode would not use (``--replay`` with anything else, a simulation
+option without ``--sim``, a serving option with ``--mission``) is an error, not ignored.
+On hardware each device port that cannot be opened, and each later change (open again,
+lost), is one stderr line and a log event (``realtime.PortWatch``), not one per retry.
+
 This module imports the simulator only for ``--sim`` and never the UI (Textual, Rich), so
 the rover's start-up stays light.
 """
@@ -28,6 +33,7 @@ the rover's start-up stays light.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -73,6 +79,17 @@ def _start(text: str) -> Any:
     return Pose2D(x_cm / 100.0, y_cm / 100.0, math.radians(heading_deg))
 
 
+def _port(text: str) -> int:
+    """A TCP port number, 0..65535 (0: any free port)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number; got {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"expected 0..65535 (0: any free port); got {value}")
+    return value
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="The headless rover program.")
     mode = p.add_argument_group("mode")
@@ -88,10 +105,11 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--speed", type=_speed, default=None,
                      help="max (default with --mission), realtime (default when serving) "
                           "or a factor X")
-    sim.add_argument("--serve", choices=("tcp", "pty"), default="tcp",
-                     help="where to serve the host link without --mission")
-    sim.add_argument("--host", default="127.0.0.1", help="TCP address to serve on")
-    sim.add_argument("--port", type=int, default=0, help="TCP port (0: any free port)")
+    # Serving defaults are filled in by _check_modes: None tells "not given" apart.
+    sim.add_argument("--serve", choices=("tcp", "pty"),
+                     help="where to serve the host link without --mission (default: tcp)")
+    sim.add_argument("--host", help="TCP address to serve on (default: 127.0.0.1)")
+    sim.add_argument("--port", type=_port, help="TCP port (default 0: any free port)")
     sim.add_argument("--key-file", help="link key file (default: the config's, else "
                                         "configs/dev-link.key when serving)")
     sim.add_argument("--start", type=_start, metavar="X_CM,Y_CM,HEADING_DEG",
@@ -107,8 +125,36 @@ def _fail(issues: Sequence[Issue] | str) -> int:
     return 2
 
 
+_SIM_ONLY = ("mission", "sim_config", "seed", "log", "speed", "serve", "host", "port",
+             "start")
+
+
+def _check_modes(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Options the chosen mode would silently ignore are an argparse error."""
+    def given(names: Sequence[str]) -> str:
+        return ", ".join(f"--{n.replace('_', '-')}" for n in names
+                         if getattr(args, n) is not None and getattr(args, n) is not False)
+
+    if args.replay:
+        if extra := given(("config", "sim", "site", "key_file", *_SIM_ONLY)):
+            p.error(f"--replay LOG takes no other options; got {extra}")
+    elif not args.sim:
+        if extra := given(_SIM_ONLY):
+            p.error(f"{extra}: only with --sim")
+    elif args.mission:
+        if extra := given(("serve", "host", "port")):  # --start: _sim says why
+            p.error(f"{extra}: for serving, not with --mission (it needs no host link)")
+    elif args.serve == "pty" and (extra := given(("host", "port"))):
+        p.error(f"{extra}: only with --serve tcp")
+    args.serve = args.serve or "tcp"
+    args.host = args.host or "127.0.0.1"
+    args.port = args.port if args.port is not None else 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    p = parser()
+    args = p.parse_args(argv)
+    _check_modes(p, args)
     try:
         if args.replay:
             return _replay(args.replay)
@@ -125,9 +171,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"{exc.filename or ''}: {exc.strerror or exc}".lstrip(": "))
 
 
-def _on_signals(stop: Callable[[], None]) -> None:
+def _on_signals(stop: Callable[[str], None]) -> None:
+    """SIGTERM and SIGINT call ``stop`` with the signal's name (the summary says why)."""
     def handler(signum: int, frame: object) -> None:
-        stop()
+        stop(signal.Signals(signum).name)
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
 
@@ -143,9 +190,12 @@ def _replay(path: str) -> int:
     if rep.exact:
         print("estimates, wheel commands and states: reproduced exactly")
     else:
-        print(f"MISMATCH: {rep.estimate_mismatches} estimates (max {rep.max_position_diff_m * 1000:.3f}"
-              f" mm), {rep.command_mismatches} commands, {rep.state_mismatches} states, first "
-              f"at t = {rep.first_mismatch_t_s} s")
+        print(f"MISMATCH: {rep.estimate_mismatches} estimates (max "
+              f"{rep.max_position_diff_m * 1000:.3f} mm), {rep.command_mismatches} commands, "
+              f"{rep.state_mismatches} states, first at line {rep.first_mismatch_line} "
+              f"(t = {rep.first_mismatch_t_s} s)")
+    for note in rep.notes:  # one line per run of a log with several; kinds skipped
+        print(note)
     if rep.logged_truth_rmse_m is not None and rep.replay_truth_rmse_m is not None:
         print(f"position error vs truth: logged {rep.logged_truth_rmse_m * 100:.2f} cm RMS, "
               f"replayed {rep.replay_truth_rmse_m * 100:.2f} cm RMS")
@@ -160,23 +210,61 @@ def _rover_config(args: argparse.Namespace) -> Any:
     return load_config(args.config) if args.config else RoverConfig()
 
 
+def _named_by(cfg: Any, name: str) -> str:
+    """" (named by FILE, line N, field 'F')": where the config named a file."""
+    if cfg.source is None:
+        return ""
+    line = cfg.line_of(name)
+    return f" (named by {cfg.source}{f', line {line}' if line else ''}, field '{name}')"
+
+
+def _from_config(exc: ConfigError, cfg: Any, name: str) -> ConfigError:
+    """``exc`` about a file the config named: its problems with the file as a whole (no
+    line of their own: unreadable, missing) also say which config line named it."""
+    return ConfigError([dataclasses.replace(i, message=i.message + _named_by(cfg, name))
+                        if i.line is None else i for i in exc.issues])
+
+
 def _site(args: argparse.Namespace, cfg: Any) -> Any:
     from rover_tui.nav.site import DEFAULT_SITE, load_site
 
     if getattr(args, "site", None):
         return load_site(args.site)
-    return load_site(cfg.site_file) if cfg.site_file is not None else DEFAULT_SITE
+    if cfg.site_file is None:
+        return DEFAULT_SITE
+    try:
+        return load_site(cfg.site_file)
+    except ConfigError as exc:
+        raise _from_config(exc, cfg, "site") from None
 
 
-def _key(path: str | Path | None, *, required: bool) -> bytes | None:
+def _key(args: argparse.Namespace, cfg: Any, *, required: bool,
+         default: Path | None = None) -> bytes | None:
+    """The link key: --key-file, else the config's link.key_file, else ``default``."""
     from rover_tui.link.hostlink_auth import load_key_file
 
-    if path is not None:
+    path = args.key_file or cfg.link.key_file or default
+    if path is None:
+        if required:
+            raise ConfigError(Issue("no link key: set link.key_file in the config or pass "
+                                    "--key-file", field="link.key_file"))
+        return None
+    try:
         return load_key_file(path)
-    if required:
-        raise ConfigError(Issue("no link key: set link.key_file in the config or pass "
-                                "--key-file", field="link.key_file"))
-    return None
+    except ConfigError as exc:
+        if args.key_file or cfg.link.key_file is None:
+            raise
+        raise _from_config(exc, cfg, "link.key_file") from None
+
+
+def _log_error(exc: OSError, path: str | Path, cfg: Any, args: argparse.Namespace
+               ) -> RoverError:
+    """A run log that cannot be opened or written, named with where it was set."""
+    reason = exc.strerror or str(exc)
+    if exc.filename is not None and str(exc.filename) != str(path):
+        reason = f"{exc.filename}: {reason}"  # e.g. its folder cannot be made
+    where = " (--log)" if getattr(args, "log", None) else _named_by(cfg, "log.path")
+    return RoverError(f"{path}: cannot write the run log: {reason}{where}")
 
 
 # -- hardware -----------------------------------------------------------------------------
@@ -185,31 +273,45 @@ def _hardware(args: argparse.Namespace) -> int:
     from rover_tui.link.transport import PolledLink
     from rover_tui.rover.core import RoverCore
     from rover_tui.rover.motors import make_motors
-    from rover_tui.rover.realtime import RealtimeLoop
+    from rover_tui.rover.realtime import PortWatch, RealtimeLoop
     from rover_tui.rover.runlog import RunLog
 
     cfg = _rover_config(args)
     site = _site(args, cfg)
-    key = _key(args.key_file or cfg.link.key_file, required=True)
+    key = _key(args, cfg, required=True)
     assert key is not None
     boot = new_boot_id()
     log = None
-    if cfg.log.path is not None:
-        log = RunLog(str(cfg.log.path).replace("{boot}", f"{boot:016x}"))
     clock = time.monotonic
     now = clock()
-    core = RoverCore(cfg, site, key, boot_id=boot, start_s=now, log=log)
-    core.write_header(now, config=cfg.source, argv=sys.argv[1:])
-    motors = make_motors(cfg.motors, cfg.safety.watchdog_s)
-    ports = {
-        "rcm": PolledLink(cfg.rcm.url, RealtimeLoop.link_callback(core, "rcm", clock),
-                          baudrate=cfg.rcm.baud),
-        "imu": PolledLink(cfg.imu.url, RealtimeLoop.link_callback(core, "imu", clock),
-                          baudrate=cfg.imu.baud),
-        "host": PolledLink(cfg.xbee.url, baudrate=cfg.xbee.baud),
-    }
+    log_path = None if cfg.log.path is None else \
+        str(cfg.log.path).replace("{boot}", f"{boot:016x}")
+    try:
+        if log_path is not None:
+            log = RunLog(log_path)
+        core = RoverCore(cfg, site, key, boot_id=boot, start_s=now, log=log)
+        core.write_header(now, config=cfg.source, argv=sys.argv[1:])
+    except OSError as exc:
+        if log_path is None:  # the log is the only file here
+            raise
+        raise _log_error(exc, log_path, cfg, args) from None
+    try:
+        motors = make_motors(cfg.motors, cfg.safety.watchdog_s)
+    except BaseException as exc:
+        core.close(clock(), f"start failed: {exc or type(exc).__name__}")  # the log's end
+        raise
+
+    def report(text: str) -> None:
+        print(f"{PROG}: {text}", file=sys.stderr, flush=True)
+
+    ports = {}
+    for port, name, dev in (("rcm", "rcm", cfg.rcm), ("imu", "imu", cfg.imu),
+                            ("host", "xbee", cfg.xbee)):  # people know the host as the xbee
+        watch = PortWatch(core, name, dev.url, clock, report, device=port != "host")
+        ports[port] = PolledLink(dev.url, watch.on_state, baudrate=dev.baud,
+                                 backoff=watch.backoff, opener=watch.opener)
     loop = RealtimeLoop(core, ports, motors, control_hz=cfg.control_hz, clock=clock)
-    _on_signals(loop.stop)
+    _on_signals(lambda _name: loop.stop())
     print(f"{PROG}: boot {boot:016x}; rcm {cfg.rcm.url}, imu {cfg.imu.url}, xbee "
           f"{cfg.xbee.url} ({cfg.xbee.mode}); log {log.path if log else 'off'}", flush=True)
     try:
@@ -222,8 +324,6 @@ def _hardware(args: argparse.Namespace) -> int:
 
 # -- simulation ---------------------------------------------------------------------------
 def _sim(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from rover_tui.nav.mission import load_mission
     from rover_tui.sim.config import SimConfig, load_sim_config
 
@@ -242,11 +342,10 @@ def _sim(args: argparse.Namespace) -> int:
             return _fail("--start is for serving: with --mission the rover starts at the "
                          "mission's start")
         mission = load_mission(args.mission, site)
-        key = _key(args.key_file or cfg.link.key_file, required=False)
+        key = _key(args, cfg, required=False)
         speed = None if args.speed is None or math.isinf(args.speed) else args.speed
-        return _sim_mission(cfg, site, sim, mission, key, log_path, speed)
-    key_path = args.key_file or cfg.link.key_file or (DEV_KEY if DEV_KEY.exists() else None)
-    key = _key(key_path, required=True)
+        return _sim_mission(cfg, site, sim, mission, key, log_path, speed, args)
+    key = _key(args, cfg, required=True, default=DEV_KEY if DEV_KEY.exists() else None)
     assert key is not None
     speed = 1.0 if args.speed is None else args.speed
     if math.isinf(speed):
@@ -254,11 +353,24 @@ def _sim(args: argparse.Namespace) -> int:
     return _sim_serve(cfg, site, sim, key, log_path, speed, args)
 
 
-def _sim_mission(cfg: Any, site: Any, sim: Any, mission: Any, key: bytes | None,
-                 log_path: Path | None, speed: float | None) -> int:
-    from rover_tui.rover.simrun import build, summary
+def _build(args: argparse.Namespace, site: Any, sim: Any, cfg: Any, log_path: Path | None,
+           **kw: Any) -> Any:
+    """``simrun.build``, whose only file is the run log: an OSError names the log."""
+    from rover_tui.rover.simrun import build
 
-    run = build(site, sim, cfg, mission=mission, key=key, log_path=log_path, speed=speed)
+    try:
+        return build(site, sim, cfg, log_path=log_path, **kw)
+    except OSError as exc:
+        if log_path is None:
+            raise
+        raise _log_error(exc, log_path, cfg, args) from None
+
+
+def _sim_mission(cfg: Any, site: Any, sim: Any, mission: Any, key: bytes | None,
+                 log_path: Path | None, speed: float | None, args: argparse.Namespace) -> int:
+    from rover_tui.rover.simrun import summary
+
+    run = _build(args, site, sim, cfg, log_path, mission=mission, key=key, speed=speed)
     _on_signals(run.loop.stop)
     wall0, cpu0 = time.monotonic(), time.process_time()
     run.loop.run(run.limit_s)
@@ -270,13 +382,12 @@ def _sim_mission(cfg: Any, site: Any, sim: Any, mission: Any, key: bytes | None,
 def _sim_serve(cfg: Any, site: Any, sim: Any, key: bytes, log_path: Path | None,
                speed: float, args: argparse.Namespace) -> int:
     from rover_tui.rover.hostports import PtyHostPort, TcpHostPort
-    from rover_tui.rover.simrun import build
 
     port: TcpHostPort | PtyHostPort
     port = PtyHostPort() if args.serve == "pty" else TcpHostPort(args.host, args.port)
     try:
-        run = build(site, sim, cfg, key=key, log_path=log_path, speed=speed, host_port=port,
-                    start=args.start)
+        run = _build(args, site, sim, cfg, log_path, key=key, speed=speed, host_port=port,
+                     start=args.start)
         _on_signals(run.loop.stop)
         print(f"host link: {port.url}", flush=True)
         print(f"{PROG}: simulated rover {cfg.link.rover_id} serving in "

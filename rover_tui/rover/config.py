@@ -203,6 +203,12 @@ class RoverConfig:
     log: LogConfig = field(default_factory=LogConfig)
     control_hz: float = DEFAULT_CONTROL_HZ
     source: str | None = None
+    lines: tuple[tuple[str, int], ...] = field(default=(), compare=False)
+    """(dotted field, line) of the fields read from ``source``: so a problem found later
+    with a file the config names (site, key, log) can point at the line that named it."""
+
+    def line_of(self, name: str) -> int | None:
+        return next((line for f, line in self.lines if f == name), None)
 
     def budget_bytes_s(self) -> float:
         if self.link.budget_bytes_s is not None:
@@ -228,12 +234,29 @@ def _check_overrides(w: Walker, cls: type, items: tuple[tuple[str, float, int], 
     except ConfigError as exc:
         lines = {name: line for name, _, line in items}
         for issue in exc.issues:
-            name = issue.field or next((n for n in lines if n in issue.message), None)
-            w.issues.append(Issue(issue.message, file=w.filename, line=lines.get(name or ""),
+            name = issue.field or next((n for n in lines if n in issue.message), None) \
+                or _blamed(cls, pairs, issue.message)
+            line = lines.get(name) if name else w.lines.get(path)
+            w.issues.append(Issue(issue.message, file=w.filename, line=line,
                                   field=f"{path}.{name}" if name else path))
     except (TypeError, ValueError) as exc:
-        w.issues.append(Issue(str(exc), file=w.filename, field=path))
+        w.issues.append(Issue(str(exc), file=w.filename, line=w.lines.get(path), field=path))
     return pairs
+
+
+def _blamed(cls: type, pairs: tuple[tuple[str, float], ...], message: str) -> str | None:
+    """The first override without which ``message`` goes away: for a check of several
+    fields at once (``left: expected 0 < min <= base <= max``) that names none of them."""
+    for i, (name, _) in enumerate(pairs):
+        try:
+            cls(**dict(pairs[:i] + pairs[i + 1:]))
+        except ConfigError as exc:
+            if message in str(exc):
+                continue
+        except (TypeError, ValueError):
+            continue
+        return name
+    return None
 
 
 def _devices(r: Reader, node: yaml.Node, kw: dict[str, Any]) -> None:
@@ -335,7 +358,7 @@ def parse_config(text: str, filename: str = "<string>") -> RoverConfig:
         "path": ("path", None), "truth_hz": ("num", (0.0, 1000.0))}))
     if w.issues:
         raise ConfigError(w.issues)
-    return RoverConfig(**kw)
+    return RoverConfig(**kw, lines=tuple(w.lines.items()))
 
 
 def _motors(r: Reader, node: yaml.Node) -> MotorsConfig:

@@ -13,7 +13,9 @@ select) and ``SimLoop`` (virtual clock, event jumps) drive exactly the same code
 Contract for a loop:
 
 * ``port_opened(name, now_s)`` / ``port_lost(name, now_s, detail)`` when a device port
-  opens or fails ("rcm", "imu"; the host port needs neither);
+  opens or fails ("rcm", "imu"; the host port needs neither); ``port_note(name, now_s,
+  text, error=...)`` for what the sessions cannot see (a port that never opened, one open
+  again, the host port's changes), once per change, not per retry;
 * ``receive(name, data, t_s)`` for every read, then ``take_writes()`` and write them at once
   (with ``ranging.schedule: reply`` the next range request goes out as soon as a
   RANGE_INFO is in), and apply ``wheels``: an e-stop read from the host takes effect
@@ -169,6 +171,14 @@ class RoverCore:
         elif port == "imu":
             self.imu.port_lost(now_s, detail)
         self._after_input(now_s)
+
+    def port_note(self, port: str, now_s: float, text: str, *, error: bool) -> None:
+        """A loop's word on a port (``realtime.PortWatch``): an event, logged and sent to
+        the host (``RCM.PORT``, ``XBEE.PORT``, ...)."""
+        self.now_s = max(self.now_s, now_s)
+        self._event(now_s, LogLevel.ERROR if error else LogLevel.INFO, f"{port.upper()}.PORT",
+                    text)
+        self._collect(now_s)
 
     def receive(self, port: str, data: bytes, t_s: float) -> None:
         """Bytes read from ``port`` at ``t_s`` (the loop's clock, just after the read)."""

@@ -6,7 +6,7 @@ or the pty's path, both pyserial URLs). These are the server ends; the runner's 
 ports are opened only by ``link.transport``. Both offer the small surface the loops use:
 ``fileno()`` to select on, non-blocking ``read_available()``, ``write()`` that never
 blocks or raises (False when nobody is connected), ``service()`` (accept a new client),
-``close()``.
+``close()``. A TCP address that cannot be served on is a ``TransportError`` naming it.
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ import socket
 import termios
 import tty
 
+from rover_tui.errors import TransportError
+
 
 class TcpHostPort:
     """One client at a time on ``host:port`` (0: the OS picks); a new client replaces the
@@ -24,9 +26,14 @@ class TcpHostPort:
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
         self._server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self._server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self._server.bind((host, port))
-        self._server.listen(2)
+        try:
+            self._server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self._server.bind((host, port))
+            self._server.listen(2)
+        except (OSError, OverflowError) as exc:  # OverflowError: a port beyond 0..65535
+            self._server.close()
+            reason = getattr(exc, "strerror", None) or str(exc)
+            raise TransportError(f"cannot serve on {host}:{port}: {reason}") from exc
         self._server.setblocking(False)
         self.host, self.port = self._server.getsockname()[:2]
         self._client: socket.socket | None = None

@@ -32,6 +32,10 @@ descriptor (``loop://``) are polled every ``poll_s``.
 After every read and every tick the core's writes go out and its wheel command is applied
 (``set`` every tick feeds the motor driver's watchdog). ``stop()`` (e.g. from a signal
 handler) ends the loop within a tick; ``run`` then stops the motors and closes the core.
+
+A ``PortWatch`` per port tells a person (``report``: the CLI prints it) and the log when
+a port cannot be opened, is open again, or is lost: once per change, not at every retry
+of the link's backoff, so a missing device is visible without flooding either.
 """
 
 from __future__ import annotations
@@ -42,7 +46,8 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from rover_tui.link.transport import LinkState, PolledLink
+from rover_tui.errors import TransportError
+from rover_tui.link.transport import Backoff, LinkState, Opener, PolledLink, Port, open_port
 from rover_tui.rover.config import DEFAULT_CONTROL_HZ
 from rover_tui.rover.core import RoverCore
 from rover_tui.rover.motors import MotorDriver
@@ -112,6 +117,68 @@ class _FastPort:
             if n > 0:
                 data = data[n:]
         self.port.write(data)  # the rest, with the port's write timeout and loss handling
+
+
+class PortWatch:
+    """One port's state for people: ``report(text)`` and ``core.port_note`` on a change.
+
+    Pass ``opener`` and ``on_state`` to the port's ``PolledLink``. The link calls
+    ``on_state(LOST, ...)`` after every failed attempt; this says "cannot open" once, then
+    nothing until the port opens ("open") or, once open, fails ("lost"). ``device``: the
+    core has a session for the port (rcm, imu), which is told every state as before and
+    logs a loss itself; the host port's changes are all logged here."""
+
+    def __init__(self, core: RoverCore, name: str, url: str, clock: Callable[[], float],
+                 report: Callable[[str], None], *, device: bool,
+                 backoff: Backoff | None = None, opener: Opener = open_port) -> None:
+        self.core = core
+        self.name = name
+        self.url = url
+        self.clock = clock
+        self.report = report
+        self.device = device
+        self.backoff = backoff or Backoff()
+        self._opener = opener
+        self._why = ""  # the OS's reason for the last failed open
+        self.shown: str | None = None  # what people were last told: "open" / "down"
+
+    def opener(self, url: str, baudrate: int, *, timeout: float | None,
+               write_timeout: float | None) -> Port:
+        try:
+            return self._opener(url, baudrate, timeout=timeout, write_timeout=write_timeout)
+        except TransportError as exc:
+            cause = exc.__cause__
+            code = getattr(cause, "errno", None)
+            # pyserial's message repeats the path twice; the errno says it plainly.
+            self._why = os.strerror(code) if isinstance(code, int) else str(cause or exc)
+            raise
+
+    def on_state(self, state: LinkState, detail: str) -> None:
+        now = self.clock()
+        if state is LinkState.OPEN:
+            if self.shown == "down":
+                self._tell(now, "open", error=False)
+            self.shown = "open"
+            if self.device:
+                self.core.port_opened(self.name, now)
+        elif state is LinkState.LOST:
+            if self.shown != "down":
+                retry = f"retrying, backing off to every {self.backoff.max_s:g} s"
+                if self.shown is None:
+                    why = self._why or detail.rpartition("; retry")[0] or detail
+                    self._tell(now, f"cannot open ({why}); {retry}", error=True)
+                else:  # the sessions log a lost device themselves (RCM.LOST)
+                    why = detail.rpartition("; retry")[0] or detail
+                    self._tell(now, f"lost ({why}); {retry}", error=True, log=not self.device)
+                self.shown = "down"
+            if self.device:
+                self.core.port_lost(self.name, now, detail)
+
+    def _tell(self, now_s: float, what: str, *, error: bool, log: bool = True) -> None:
+        text = f"{self.name} {self.url}: {what}"
+        self.report(text)
+        if log:
+            self.core.port_note(self.name, now_s, text, error=error)
 
 
 class RealtimeLoop:

@@ -13,7 +13,16 @@ and IMU samples)::
     param  a parameter change
     ev     an event (executor, devices, link), as sent to the host
     truth  ground truth (simulation only)
+    auth   a host frame the link refused (reason, counter, message type)
     end    clean shutdown
+
+A file can hold several runs: a runner appends to an existing log (it never destroys one),
+so each run starts at its ``hdr`` record and ends before the next one (``LogRead.runs``).
+
+``LOG_VERSION`` (the header's ``v``) changes whenever a replay of the previous version could
+not reproduce a new log: a field of a kind changes its meaning, or a new kind carries
+navigation inputs. A kind that carries none (as ``auth``) may be added without a change, so
+a replay skips kinds it does not know, and says so.
 
 Inputs (measurement times, raw RANGE_INFO fields, IMU yaw, command times) are written
 with ``repr``, which round-trips floats exactly, so a replay feeds the navigation core the
@@ -33,7 +42,8 @@ or an event from an earlier tick; ``close`` writes everything. No fsync, which w
 the loop on an SD card: a power cut can additionally lose what the kernel had not written
 back, but never leaves a hole.
 ``read_log`` accepts a torn last line and reports it; a bad line anywhere else is
-corruption (``LogError``).
+corruption (``LogError``). So ``records[i]`` is line ``i + 1`` of the file, which lets a
+reader name the line of a record it cannot use.
 """
 
 from __future__ import annotations
@@ -225,7 +235,8 @@ RAW_FIELDS = (
 
 @dataclass(frozen=True, slots=True)
 class LogRead:
-    """What ``read_log`` found: the records, and whether the last line was torn."""
+    """What ``read_log`` found: the records (``records[i]`` is line ``i + 1``), and whether
+    the last line was torn."""
 
     records: list[dict[str, Any]]
     torn_tail: bool
@@ -236,8 +247,20 @@ class LogRead:
 
     @property
     def header(self) -> dict[str, Any] | None:
+        """The first run's header (None if the log does not start with one)."""
         first = self.records[0] if self.records else None
         return first if first is not None and first.get("k") == "hdr" else None
+
+    def runs(self) -> list[range]:
+        """The indices of each run's records, in order: a run starts at its ``hdr`` record
+        (``--log`` appends). Records before the first header, if any, form the first run
+        (one with no header: not a runner's log). Never empty: an empty log is one empty
+        run."""
+        starts = [i for i, r in enumerate(self.records) if r["k"] == "hdr"]
+        if not starts or starts[0] != 0:
+            starts.insert(0, 0)
+        return [range(a, b) for a, b in zip(starts, [*starts[1:], len(self.records)],
+                                            strict=True)]
 
 
 def read_log(path: str | Path) -> LogRead:
@@ -255,9 +278,10 @@ def read_log(path: str | Path) -> LogRead:
     for i, raw in enumerate(lines):
         try:
             rec = json.loads(raw)
-            if not isinstance(rec, dict) or "k" not in rec:
-                raise ValueError("not a record")
         except ValueError as exc:
             raise LogError(f"{p}: line {i + 1} is not a log record ({exc})") from None
+        if not isinstance(rec, dict) or not isinstance(rec.get("k"), str):
+            raise LogError(f'{p}: line {i + 1} is not a log record (not an object with a "k" '
+                           "string naming its kind)")
         records.append(rec)
     return LogRead(records, torn, p)

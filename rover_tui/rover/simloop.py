@@ -18,7 +18,8 @@ The host side is either an in-process ``MissionClient`` (bytes passed directly a
 virtual time) or a server port (``hostports``) for a real operator TUI. ``speed``: None
 runs as fast as the CPU allows; a factor X paces virtual time to X times the wall clock
 (``realtime`` is 1), waiting on the host port meanwhile so that its bytes are handled as
-they come.
+they come. The wait is cut into slices of at most ``PACE_SLICE_S``, so that ``stop()`` (a
+signal handler's) takes effect that soon even when a tiny factor makes one step hours long.
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ from rover_tui.rover.core import RoverCore
 from rover_tui.rover.motors import SimDriver
 from rover_tui.rover.selfhost import MissionClient
 
+PACE_SLICE_S = 0.1  # longest pacing wait (s) before the stop flag is looked at again
+
 
 class SimLoop:
     """See the module docstring."""
@@ -42,7 +45,9 @@ class SimLoop:
     def __init__(self, core: RoverCore, rig: Any, motors: SimDriver, *,
                  control_hz: float = DEFAULT_CONTROL_HZ, client: MissionClient | None = None,
                  host_port: Any = None, speed: float | None = None, truth_hz: float = 10.0,
-                 wall_clock: Callable[[], float] = time.monotonic) -> None:
+                 wall_clock: Callable[[], float] = time.monotonic,
+                 sleep_fn: Callable[[float], None] = time.sleep,
+                 select_fn: Callable[..., Any] = select.select) -> None:
         self.core = core
         self.rig = rig
         self.motors = motors
@@ -51,12 +56,16 @@ class SimLoop:
         self.host_port = host_port
         self.speed = speed
         self.wall_clock = wall_clock
+        self.sleep_fn = sleep_fn  # injectable with wall_clock and select_fn, so a pacing
+        self.select_fn = select_fn  # test needs no real waits
         self.truth_dt_s = 1.0 / truth_hz if truth_hz > 0 else math.inf
         self._next_truth_s = rig.now_s
         self.ticks = 0
         self.steps = 0
         self.watchdog_trips = 0
         self._stop = False
+        self.stopped = False  # the last run() ended by stop(), not by its end or the client's
+        self.stop_reason = ""
         self._tripped = False
         self.links: dict[str, PolledLink] = {}
         for name in ("rcm", "imu"):
@@ -74,7 +83,9 @@ class SimLoop:
                 self.core.port_lost(name, self.rig.now_s, detail)
         return on_state
 
-    def stop(self) -> None:
+    def stop(self, reason: str = "stop requested") -> None:
+        """End ``run()`` at its next step (or pacing slice); safe in a signal handler."""
+        self.stop_reason = reason
         self._stop = True
 
     @property
@@ -129,13 +140,14 @@ class SimLoop:
             wait = wall0_s + (t_s - t0_s) / self.speed - self.wall_clock()
             if wait <= 0:
                 return
+            wait = min(wait, PACE_SLICE_S)  # then look at the stop flag again
             port = self.host_port
             if port is None:
-                time.sleep(wait)
-                return
+                self.sleep_fn(wait)
+                continue
             self._service_host()
             try:
-                ready, _, _ = select.select([port.fileno()], [], [], wait)
+                ready, _, _ = self.select_fn([port.fileno()], [], [], wait)
             except (OSError, ValueError):
                 ready = []
             if ready:
@@ -162,6 +174,7 @@ class SimLoop:
         for link in self.links.values():
             link.service(self.now_s)
         self._stop = False
+        self.stopped = False
         try:
             while not self._stop:
                 now = self.now_s
@@ -207,6 +220,7 @@ class SimLoop:
                 if t >= until_s:
                     break
         finally:
+            self.stopped = self._stop
             if close:
                 now = self.now_s
                 core.close(now, "stopped")

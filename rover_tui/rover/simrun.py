@@ -56,10 +56,15 @@ def build(site: Site, sim: SimConfig, rover: RoverConfig, *, mission: Mission | 
           speed: float | None = None, host_port: Any = None,
           start: Pose2D | None = None) -> SimRun:
     """A run ready for ``loop.run(run.limit_s)``. The rover starts at ``start``, else the
-    sim config's explicit start, else the mission's start, else the sim default."""
+    sim config's explicit start, else the mission's start, else the sim default.
+
+    A mission without a start runs from where the simulated rover stands, as a lab places
+    a rover at a known pose: the plan uploaded carries that pose as its start. (On a rover
+    just switched on, a start-less plan is refused: it does not know its heading yet.)"""
     plan = plan_path(mission, site=site) if mission is not None and mission.start else None
     if plan is None and mission is not None:
-        plan = plan_path(mission, sim.start_pose, site=site)
+        plan = plan_path(mission, start or sim.start_pose, site=site)
+        mission = dataclasses.replace(mission, start=plan.start)
     where = start or sim.start or (plan.start if plan is not None else None) or sim.start_pose
     rig = SimRig(sim, site, where)
     key = key if key is not None else secrets.token_bytes(32)
@@ -89,14 +94,20 @@ def _sim_json(sim: SimConfig) -> dict[str, Any]:
 
 
 def summary(run: SimRun, *, wall_s: float, cpu_s: float) -> dict[str, Any]:
-    """The JSON summary line of a mission run (see ``rover.cli``)."""
+    """The JSON summary line of a mission run (see ``rover.cli``). A run that ``stop()``
+    (SIGINT/SIGTERM) ended before the mission did is ``aborted``, with when in ``fault``."""
     nav = run.core.nav
     client = run.client
     status = client.status if client is not None and client.status else "fault"
     reason = client.reason if client is not None else ""
     if status == "failed":
         status = "fault"
-    if client is not None and not client.finished:
+    stopped = run.loop.stopped and (client is None or not client.finished)
+    if stopped:
+        status = "aborted"
+        reason = (f"stopped at {run.rig.now_s:.1f} s of simulated time "
+                  f"({run.loop.stop_reason})")
+    elif client is not None and not client.finished:
         reason = f"did not finish within {run.limit_s:.0f} s of simulated time"
     steps_done = 0
     faults: list[str] = []
@@ -118,6 +129,8 @@ def summary(run: SimRun, *, wall_s: float, cpu_s: float) -> dict[str, Any]:
     out["sim_time_s"] = round(run.rig.now_s, 3)
     out["wall_time_s"] = round(wall_s, 3)
     out["cpu_time_s"] = round(cpu_s, 3)
-    if status != "completed":
+    if stopped:
+        out["fault"] = reason  # an executor fault before the stop did not end the run
+    elif status != "completed":
         out["fault"] = faults[-1] if faults else (reason or "stopped")
     return out

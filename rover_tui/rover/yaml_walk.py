@@ -36,6 +36,7 @@ class Reader:
         out: dict[str, Any] = {}
         if "url" not in m:
             w.issue("missing required key 'url'", node, f"{where}.url")
+            out["url"] = None  # so the caller, which skips ports with a None, builds none
         else:
             out["url"] = w.string(m["url"][1], f"{where}.url")
         if "baud" in m:

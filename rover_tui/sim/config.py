@@ -167,9 +167,11 @@ def config_problems(c: SimConfig) -> list[tuple[str, str]]:
     if c.pii not in PII_CONVERSATION_S:
         p.append(("pii", f"expected 4..10 (protocols §1.7); got {c.pii}"))
     if c.rcm_baud not in RCM_BAUDS:
-        p.append(("rcm_baud", f"expected one of {', '.join(map(str, RCM_BAUDS))}; got {c.rcm_baud}"))
+        bauds = ", ".join(map(str, RCM_BAUDS))
+        p.append(("rcm_baud", f"expected one of {bauds}; got {c.rcm_baud}"))
     if c.imu_baud not in IMU_BAUDS:
-        p.append(("imu_baud", f"expected one of {', '.join(map(str, IMU_BAUDS))}; got {c.imu_baud}"))
+        bauds = ", ".join(map(str, IMU_BAUDS))
+        p.append(("imu_baud", f"expected one of {bauds}; got {c.imu_baud}"))
     if not (1 <= c.imu_rate_hz <= IMU_MAX_RATE_HZ and IMU_MAX_RATE_HZ % c.imu_rate_hz == 0):
         p.append(("imu_rate_hz", f"expected a divisor of 100 Hz; got {c.imu_rate_hz}"))
     p += _range("trace_interval_s", c.trace_interval_s, 0.001, 10.0, " s")
@@ -254,10 +256,12 @@ def parse_sim_config(text: str, filename: str = "<string>", site: Site | None = 
 
 
 def load_sim_config(path: str | Path, site: Site | None = None) -> SimConfig:
-    """Read and parse a sim config file; an unreadable file is a ConfigError too."""
+    """Read and parse a sim config file; an unreadable or non-UTF-8 file is a ConfigError
+    too (the decode error names the byte offset), as for rover configs and missions."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(Issue(f"cannot read sim config: {exc.strerror}", file=str(p))) from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ConfigError(Issue(f"cannot read sim config: {reason}", file=str(p))) from None
     return parse_sim_config(text, str(p), site)

@@ -63,6 +63,10 @@ def _field(w: Walker, name: str, node: yaml.Node) -> Any:
         seq = w.sequence(node, name)
         if seq is None:
             return None
+        if not seq:  # would say "no anchor answers", the opposite of null: ask what is meant
+            w.issue("expected at least one anchor id; got an empty list (leave the key out, "
+                    "or null, for every anchor of the site)", node, name)
+            return None
         ids = [w.integer(n, f"{name}[{i}]") for i, n in enumerate(seq)]
         return None if any(i is None for i in ids) else tuple(ids)
     if name == "motor_gain":

@@ -159,6 +159,10 @@ ERROR_CASES = [
     ("forward-too-long", HEAD + "  - forward: 2500\n", 4, 1, "forward", "2000 cm"),
     ("turn-zero", HEAD + "  - turn: 0\n", 4, 1, "turn", "does nothing"),
     ("turn-too-big", HEAD + "  - turn: 450\n", 4, 1, "turn", "use 90"),
+    # Whole turns: not "use 0", which is refused as doing nothing.
+    ("turn-two-spins", HEAD + "  - turn: 720\n", 4, 1, "turn", "use 360 for one spin, or remove"),
+    ("turn-two-spins-cw", HEAD + "  - turn: -720.2\n", 4, 1, "turn", "use -360 for one spin"),
+    ("turn-too-big-cw", HEAD + "  - turn: -540\n", 4, 1, "turn", "; use 180"),
     ("wait-zero", HEAD + "  - wait: 0\n", 4, 1, "wait", "positive"),
     ("wait-too-long", HEAD + "  - wait: 7200\n", 4, 1, "wait", "1 h"),
     ("speed-too-fast", HEAD + "  - {forward: 10, speed_cm_s: 40}\n", 4, 1, "speed_cm_s", "15 cm/s"),
@@ -201,7 +205,7 @@ ERROR_CASES = [
     (
         "start-outside",
         "name: t\nstart: {x_cm: 500, y_cm: 0, heading_deg: 0}\nsteps:\n  - wait: 1\n",
-        None,
+        2,
         None,
         "start",
         "outside the site",

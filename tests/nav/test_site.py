@@ -169,7 +169,8 @@ def test_anchors_must_be_a_list_of_mappings() -> None:
 
 
 def test_missing_keys() -> None:
-    issues = issues_of(GOOD.replace(", y_mm: 3000", "").replace("rover: {radio_id: 9, ", "rover: {"))
+    text = GOOD.replace(", y_mm: 3000", "").replace("rover: {radio_id: 9, ", "rover: {")
+    issues = issues_of(text)
     fields = {i.field for i in issues}
     assert fields == {"anchors[2].y_mm", "rover.radio_id"}
     issue = only_issue(GOOD.replace("name: test\n", ""))
@@ -223,8 +224,11 @@ def test_rover_id_must_differ_from_anchors() -> None:
     [
         ("[[0, 0], [1000, 0]]", "at least 3 vertices"),
         ("[[0, 0], [2000, 0], [2000, 2000], [1000, -1000], [0, 2000]]", "edge 1 crosses edge 3"),
-        ("[[0, 0], [1000, 1000], [1000, 0], [0, 1000]]", "zero area"),  # symmetric bow tie
+        # A symmetric bow tie: its lobes cancel to zero area, but it is the crossing that
+        # is wrong with it.
+        ("[[0, 0], [1000, 1000], [1000, 0], [0, 1000]]", "edge 1 crosses edge 3"),
         ("[[0, 0], [1000, 0], [2000, 0]]", "zero area"),
+        ("[[0, 0], [1000, 0], [2000, 0], [3000, 0]]", "zero area"),  # not "crosses": a line
         ("[[0, 0], [1000, 0], [1000, 0], [0, 1000]]", "repeats"),
         ("[[0, 0], [2000, 0], [1000, 0], [1000, 1000]]", "self-intersecting"),  # a spike
     ],
@@ -260,6 +264,16 @@ def test_load_site_missing_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="cannot read site file") as exc:
         load_site(tmp_path / "nope.yaml")
     assert exc.value.issues[0].file == str(tmp_path / "nope.yaml")
+
+
+def test_load_site_not_utf8_names_the_file_and_byte_offset(tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_bytes(b"name: x\n\xff\n")
+    with pytest.raises(ConfigError) as exc:
+        load_site(path)
+    (issue,) = exc.value.issues
+    assert issue.file == str(path) and "cannot read site file" in issue.message
+    assert "byte 0xff in position 8" in issue.message
 
 
 def test_load_site_names_the_file(tmp_path: Path) -> None:

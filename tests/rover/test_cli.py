@@ -18,6 +18,7 @@ import pytest
 from rover_tui.link.hostlink_auth import load_key_file
 from rover_tui.link.hostlink_session import HostEndpoint, TelemetryReceived
 from rover_tui.rover.cli import main
+from rover_tui.rover.runlog import read_log
 from tests.rover.helpers import MISSIONS, ROOT
 
 SUMMARY_KEYS = {"status", "steps_done", "final_error_cm", "stop_errors_cm",
@@ -66,6 +67,12 @@ def test_a_faulted_mission_exits_1_with_the_reason(tmp_path: Path) -> None:
     (["--replay", "missing.jsonl"], "cannot read the log"),
     ([], "give --config FILE"),
     (["--sim", "--speed", "max"], "--speed max needs --mission"),
+    (["--sim", "--mission", str(MISSIONS / "zigzag.yaml"), "--site", "NOTUTF8"],
+     "cannot read site file: 'utf-8' codec can't decode byte 0xff in position 8"),
+    (["--sim", "--host", "no.such.host.invalid"], "cannot serve on no.such.host.invalid:0: "),
+    (["--sim", "--log", "/proc/version"], "/proc/version: cannot write the run log: "),
+    (["--sim", "--mission", str(MISSIONS / "zigzag.yaml"), "--log", "PLAIN/run.jsonl"],
+     "PLAIN/run.jsonl: cannot write the run log: PLAIN: "),  # a file where its folder goes
 ])
 def test_bad_input_is_one_clear_line_and_exit_2(tmp_path: Path, args: list[str],
                                                 expect: str) -> None:
@@ -73,8 +80,12 @@ def test_bad_input_is_one_clear_line_and_exit_2(tmp_path: Path, args: list[str],
     (tmp_path / "m.yaml").write_text("name: m\nstart: {x_cm: 0, y_cm: 0, heading_deg: 0}\n"
                                      "steps:\n  - forward: -5\n")
     (tmp_path / "s.yaml").write_text("pii: 99\n")
+    (tmp_path / "site.yaml").write_bytes(b"name: x\n\xff\n")
+    (tmp_path / "file").write_text("")
     subst = {"CONFIG": str(tmp_path / "c.yaml"), "BADMISSION": str(tmp_path / "m.yaml"),
-             "SIMCFG": str(tmp_path / "s.yaml")}
+             "SIMCFG": str(tmp_path / "s.yaml"), "NOTUTF8": str(tmp_path / "site.yaml"),
+             "PLAIN/run.jsonl": str(tmp_path / "file/run.jsonl")}
+    expect = expect.replace("PLAIN", str(tmp_path / "file"))
     p = runner(*[subst.get(a, a) for a in args])
     assert p.returncode == 2, p.stderr
     assert "Traceback" not in p.stderr and expect in p.stderr, p.stderr
@@ -162,3 +173,101 @@ def test_a_served_rover_greets_a_new_host_at_once_where_start_puts_it() -> None:
 def test_bad_start_poses(args: list[str], expect: str) -> None:
     p = runner(*args)
     assert p.returncode == 2 and expect in p.stderr, p.stderr
+
+
+@pytest.mark.parametrize(("args", "expect"), [
+    (["--sim", "--port", "99999"], "argument --port: expected 0..65535"),
+    (["--sim", "--port", "-1"], "argument --port: expected 0..65535"),
+    (["--replay", "x.jsonl", "--sim", "--mission", str(MISSIONS / "zigzag.yaml")],
+     "--replay LOG takes no other options; got --sim, --mission"),
+    (["--replay", "x.jsonl", "--port", "0"],  # 0 is given, not the default
+     "--replay LOG takes no other options; got --port"),
+    (["--config", "c.yaml", "--log", "x.jsonl", "--seed", "1"], "--seed, --log: only with --sim"),
+    (["--sim", "--mission", str(MISSIONS / "zigzag.yaml"), "--serve", "tcp"],
+     "--serve: for serving, not with --mission"),
+    (["--sim", "--serve", "pty", "--host", "0.0.0.0"], "--host: only with --serve tcp"),
+])
+def test_options_the_mode_would_ignore_are_argparse_errors(args: list[str],
+                                                          expect: str) -> None:
+    p = runner(*args)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert f"rover-runner: error: {expect}" in p.stderr, p.stderr
+
+
+def test_a_port_in_use_is_named(tmp_path: Path) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        p = runner("--sim", "--port", str(port))
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert p.stderr.strip() == (f"rover-runner: error: cannot serve on 127.0.0.1:{port}: "
+                                "Address already in use")
+
+
+def hardware_config(tmp_path: Path, **changes: str) -> Path:
+    """A rover config whose devices are paths that do not exist, motors off, log in tmp."""
+    text = (f"site: {ROOT / 'sites/default.yaml'}\n"
+            f"devices:\n  rcm: {{url: {tmp_path}/ttyO1}}\n  imu: {{url: {tmp_path}/ttyO4}}\n"
+            f"  xbee: {{url: {tmp_path}/ttyO5}}\n"
+            f"link: {{key_file: {ROOT / 'configs/dev-link.key'}}}\n"
+            f"motors: {{driver: none}}\nlog: {{path: {tmp_path}/run.jsonl}}\n")
+    for old, new in changes.items():
+        text = text.replace(old, new)
+    path = tmp_path / "rover.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_files_a_config_names_are_reported_with_its_line(tmp_path: Path) -> None:
+    cfg = hardware_config(tmp_path, **{"sites/default.yaml": "sites/missing.yaml",
+                                       "configs/dev-link.key": "configs/missing.key"})
+    p = runner("--config", str(cfg))
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert p.stderr.startswith(f"rover-runner: error: {ROOT / 'sites/missing.yaml'}: cannot "
+                               "read site file: ")
+    assert p.stderr.rstrip().endswith(f"(named by {cfg}, line 1, field 'site')"), p.stderr
+    cfg = hardware_config(tmp_path, **{"configs/dev-link.key": "configs/missing.key"})
+    p = runner("--config", str(cfg))
+    assert p.returncode == 2
+    assert p.stderr.rstrip().endswith(f"(named by {cfg}, line 6, field 'link.key_file')")
+
+
+def test_ports_that_cannot_be_opened_are_reported_once_each(tmp_path: Path) -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--config",
+                             str(hardware_config(tmp_path))], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert _read_line(proc.stdout).startswith("rover-runner: boot ")
+        time.sleep(2.5)  # the backoff retries 0.1, 0.2, 0.4, 0.8, 1.6 s later: said once
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+    assert proc.returncode == 0 and "Traceback" not in err, err
+    lines = err.splitlines(keepends=True)
+    assert sorted(lines) == [
+        f"rover-runner: {name} {tmp_path}/{tty}: cannot open (No such file or directory); "
+        "retrying, backing off to every 5 s\n"
+        for name, tty in (("imu", "ttyO4"), ("rcm", "ttyO1"), ("xbee", "ttyO5"))]
+    log = read_log(tmp_path / "run.jsonl")
+    events = [(r["code"], r["text"]) for r in log.of_kind("ev")]
+    assert sorted(code for code, _ in events) == ["IMU.PORT", "RCM.PORT", "XBEE.PORT"]
+    assert sorted(f"rover-runner: {text}\n" for _, text in events) == sorted(lines)
+    assert [r["reason"] for r in log.of_kind("end")] == ["stopped"]
+
+
+def test_a_start_that_fails_at_the_motors_ends_the_log_with_why(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    empty = tmp_path / "sysfs"
+    empty.mkdir()
+    cfg = hardware_config(tmp_path, **{"driver: none": f"driver: sysfs, sysfs_root: {empty}"})
+    assert main(["--config", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rover-runner: error: motor1: cannot write") and err.count("\n") == 1
+    log = read_log(tmp_path / "run.jsonl")
+    assert [r["k"] for r in log.records][:1] == ["hdr"]
+    (end,) = log.of_kind("end")
+    assert end["reason"].startswith("start failed: motor1: cannot write")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -108,3 +109,39 @@ def test_the_ranging_schedule_and_the_filter_engine() -> None:
         shipped = load_config(CONFIGS / name) if name == "sim.yaml" else \
             parse_config((CONFIGS / name).read_text(), str(CONFIGS / name))
         assert (shipped.ranging.schedule, shipped.filter.engine) == ("tick", "float")
+
+
+@pytest.mark.parametrize("device", [
+    "rcm: {baud: 115200}",       # no url: was a TypeError from PortConfig
+    "imu: {rate_hz: 50}",
+    "xbee: /dev/ttyO5",          # not a mapping at all
+])
+def test_a_device_without_a_url_is_an_issue_with_its_line(device: str) -> None:
+    name = device.split(":")[0]
+    with pytest.raises(ConfigError) as exc:
+        parse_config(f"rover_id: 3\ndevices:\n  {device}\n", "d.yaml")
+    assert (3, f"devices.{name}.url") in {(i.line, i.field) for i in exc.value.issues}
+    assert "missing required key 'url'" in str(exc.value)
+
+
+def test_an_override_check_of_several_fields_names_the_override_and_its_line() -> None:
+    """ControlParams' "left: expected 0 < min <= base <= max" names no field: the line is
+    the override without which the problem goes away."""
+    with pytest.raises(ConfigError) as exc:
+        parse_config("rover_id: 3\ncontrol: {left_base_pct: 500}\n", "c.yaml")
+    (issue,) = exc.value.issues
+    assert (issue.line, issue.field) == (2, "control.left_base_pct") and "left:" in issue.message
+    with pytest.raises(ConfigError) as exc:
+        parse_config("control:\n  stop_lag_s: 0.2\n  left_max_pct: 60\n", "c.yaml")
+    (issue,) = exc.value.issues
+    assert (issue.line, issue.field) == (3, "control.left_max_pct")
+
+
+def test_the_lines_of_the_files_a_config_names_are_kept() -> None:
+    c = load_config(CONFIGS / "beaglebone.yaml")
+    text = (CONFIGS / "beaglebone.yaml").read_text().splitlines()
+    site = next(n for n, line in enumerate(text, 1) if line.startswith("site:"))
+    key = next(n for n, line in enumerate(text, 1) if line.lstrip().startswith("key_file:"))
+    assert (c.line_of("site"), c.line_of("link.key_file")) == (site, key)
+    assert c.line_of("log.path") is not None and c.line_of("nope") is None
+    assert c == dataclasses.replace(c, lines=())  # not part of the value

@@ -10,7 +10,12 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import os
+from pathlib import Path
 
+import pytest
+import serial
+
+from rover_tui.errors import TransportError
 from rover_tui.link.transport import PolledLink
 from rover_tui.nav.mission import encode_plan
 from rover_tui.nav.site import DEFAULT_SITE
@@ -18,7 +23,8 @@ from rover_tui.nav.types import OperatorCommand, RunState
 from rover_tui.rover.config import RoverConfig
 from rover_tui.rover.core import RoverCore
 from rover_tui.rover.motors import SimDriver
-from rover_tui.rover.realtime import RealtimeLoop, _FastPort
+from rover_tui.rover.realtime import PortWatch, RealtimeLoop, _FastPort
+from rover_tui.rover.runlog import RunLog, read_log
 from rover_tui.rover.selfhost import MissionClient
 from rover_tui.sim.config import Fault, SimConfig
 from rover_tui.sim.rig import SimRig
@@ -202,3 +208,69 @@ def test_a_stream_held_back_by_the_byte_budget_does_not_make_the_loop_busy() -> 
     loop.run(until=lambda: rig.now_s > 8.0)
     assert loop.ticks / rig.now_s <= 46 and loop.wakeups / rig.now_s < 400
     assert core.host.scheduler.skipped_telemetry > 0
+
+
+class GonePort:
+    """Opens, then fails its first read (an unplugged USB adapter)."""
+
+    timeout: float | None = 0.0
+    is_open: bool = True
+
+    @property
+    def in_waiting(self) -> int:
+        return 0
+
+    def read(self, size: int = 1) -> bytes:
+        raise OSError(5, "Input/output error")
+
+    def write(self, data: bytes) -> int:
+        return len(data)
+
+    def fileno(self) -> int:
+        raise AttributeError("no descriptor")
+
+    def close(self) -> None:
+        return
+
+
+@pytest.mark.parametrize("device", [True, False])
+def test_a_port_is_reported_once_per_change_not_per_retry(tmp_path: Path, device: bool) -> None:
+    """Missing at start, then present, then unplugged, then missing for a while: three
+    reports (cannot open, open, lost) over ten attempts, and each is a log event (a lost
+    device port is logged by its session, RCM.LOST, so not twice)."""
+    now = [0.0]
+    log = RunLog(tmp_path / "run.jsonl")
+    core = RoverCore(RoverConfig(), DEFAULT_SITE, KEY, boot_id=9, start_s=0.0, log=log)
+    attempts: list[float] = []
+
+    def opener(url: str, baudrate: int, *, timeout: float | None,
+               write_timeout: float | None) -> GonePort:
+        attempts.append(now[0])
+        if len(attempts) != 3:
+            try:
+                os.open(url, os.O_RDONLY)
+            except OSError as exc:
+                raise TransportError(f"cannot open {url!r}: {exc}") from serial.SerialException(
+                    exc.errno, f"could not open port {url}: {exc}")
+        return GonePort()
+
+    reports: list[str] = []
+    url = str(tmp_path / "ttyO1")
+    watch = PortWatch(core, "rcm", url, lambda: now[0], reports.append, device=device,
+                      opener=opener)
+    link = PolledLink(url, watch.on_state, backoff=watch.backoff, opener=watch.opener)
+    while len(attempts) < 10:
+        link.service(now[0])
+        link.read_available()
+        now[0] += 0.5
+    core.close(now[0], "stopped")
+    retrying = "retrying, backing off to every 5 s"
+    assert reports == [
+        f"rcm {url}: cannot open (No such file or directory); {retrying}",
+        f"rcm {url}: open",
+        f"rcm {url}: lost (read failed: [Errno 5] Input/output error); {retrying}",
+    ]
+    events = [(r["code"], r["text"]) for r in read_log(tmp_path / "run.jsonl").of_kind("ev")]
+    ports = [text for code, text in events if code == "RCM.PORT"]
+    assert ports == (reports if not device else reports[:2])
+    assert any(code == "RCM.LOST" for code, _ in events) is device

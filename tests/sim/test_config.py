@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from rover_tui.errors import ConfigError
-from rover_tui.nav.site import DEFAULT_SITE
+from rover_tui.nav.site import DEFAULT_SITE, Site
 from rover_tui.sim.config import (
     FIELD_NAMES,
     Fault,
@@ -23,7 +23,8 @@ from rover_tui.sim.rig import SimRig
 EXAMPLES = Path(__file__).resolve().parents[2] / "sim-configs"
 
 
-def issues(text: str, site=None) -> list[tuple[int | None, str | None, str]]:
+def issues(text: str, site: Site | None = None
+           ) -> list[tuple[int | None, str | None, str]]:
     with pytest.raises(ConfigError) as exc:
         parse_sim_config(text, "t.yaml", site)
     assert all(i.file == "t.yaml" for i in exc.value.issues)
@@ -137,3 +138,20 @@ def test_every_field_is_a_file_key() -> None:
     text = "\n".join(f"{name}: null" for name in FIELD_NAMES if name != "anchors_in_range")
     got = issues(text)
     assert not any("unknown key" in msg for _, _, msg in got)
+
+
+def test_a_file_that_is_not_utf8_names_the_file_and_byte_offset(tmp_path: Path) -> None:
+    p = tmp_path / "latin1.yaml"
+    p.write_bytes(b"seed: 1\n\xff\n")
+    with pytest.raises(ConfigError) as exc:
+        load_sim_config(p)
+    [issue] = exc.value.issues
+    assert issue.file == str(p) and "cannot read sim config" in issue.message
+    assert "position 8" in issue.message  # the byte offset of the bad byte
+
+
+def test_an_empty_anchors_in_range_is_an_error_not_every_anchor() -> None:
+    got = issues("seed: 1\nanchors_in_range: []\n")
+    assert [(line, f) for line, f, _ in got] == [(2, "anchors_in_range")]
+    assert "at least one anchor id" in got[0][2] and "leave the key out" in got[0][2]
+    assert parse_sim_config("seed: 1\n").anchors_in_range is None  # the way to say "all"

@@ -63,9 +63,15 @@ def _check_turn_deg(v: float) -> str | None:
     if abs(v) < MIN_TURN_DEG:
         return f"turn: {_fmt(v)} degrees is below the {_fmt(MIN_TURN_DEG)} degree minimum"
     if abs(v) > MAX_TURN_DEG:
+        rest = round(math.remainder(v, 360.0), 3)  # the same end heading, within +-180
+        if abs(rest) < MIN_TURN_DEG:  # whole turns: "use 0" would be refused as above
+            spin = "-360" if v < 0 else "360"
+            advice = f"it ends facing as it began: use {spin} for one spin, or remove the step"
+        else:
+            advice = f"use {_fmt(rest)}"
         return (
             f"turn: {_fmt(v)} degrees is more than one full turn (limit "
-            f"+-{_fmt(MAX_TURN_DEG)}); use {_fmt(math.remainder(v, 360.0))}"
+            f"+-{_fmt(MAX_TURN_DEG)}); {advice}"
         )
     return None
 

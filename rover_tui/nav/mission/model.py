@@ -120,7 +120,8 @@ Step: TypeAlias = Forward | Turn | Wait | Goto
 
 @dataclass(frozen=True, slots=True)
 class Mission:
-    """A parsed mission, SI inside. ``source_file`` is for messages and not compared."""
+    """A parsed mission, SI inside. ``source_file`` and ``start_line`` are for messages and
+    not compared."""
 
     name: str
     start: Pose2D | None
@@ -128,6 +129,7 @@ class Mission:
     description: str = ""
     source_file: str | None = field(default=None, compare=False)
     speed_m_s: float | None = None  # top-level default speed; None: DEFAULT_SPEED_M_S
+    start_line: int | None = field(default=None, compare=False)  # 1-based line of 'start:'
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "steps", tuple(self.steps))

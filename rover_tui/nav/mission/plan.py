@@ -228,6 +228,7 @@ def _boundary_issues(
                 f"start: {what} ({_fmt(_cm(origin.x_m))}, {_fmt(_cm(origin.y_m))}) cm is "
                 f"outside the site; {_bounds_text(polygon)}",
                 file=file,
+                line=None if start_given else mission.start_line,
                 field="start",
             )
         )

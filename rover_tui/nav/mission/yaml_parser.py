@@ -249,6 +249,7 @@ class _Parser:
             elif text is not None:
                 description = text
         start = self.start(keys["start"][1]) if "start" in keys else None
+        start_line = keys["start"][0].start_mark.line + 1 if "start" in keys else None
         speed = None
         if "speed_cm_s" in keys:
             speed = self.checked(keys["speed_cm_s"][1], "speed_cm_s", None, _check_speed_cm_s)
@@ -262,10 +263,11 @@ class _Parser:
         if self.issues or name is None:
             # Still check the path of the valid prefix: a typo in step 5 should not hide
             # that step 2 leaves the site.
-            self.prefix = Mission(name or "?", start, _valid_prefix(steps), description, self.file)
+            self.prefix = Mission(name or "?", start, _valid_prefix(steps), description, self.file,
+                                  start_line=start_line)
             return None
         valid = tuple(s for s in steps if s is not None)
-        return Mission(name, start, valid, description, self.file, _per_s(speed))
+        return Mission(name, start, valid, description, self.file, _per_s(speed), start_line)
 
     def start(self, node: Node) -> Pose2D | None:
         if not isinstance(node, MappingNode):

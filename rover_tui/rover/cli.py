@@ -345,6 +345,10 @@ def _sim(args: argparse.Namespace) -> int:
         key = _key(args, cfg, required=False)
         speed = None if args.speed is None or math.isinf(args.speed) else args.speed
         return _sim_mission(cfg, site, sim, mission, key, log_path, speed, args)
+    if args.start is not None and not site.contains(args.start.x_m, args.start.y_m):
+        from rover_tui.sim.config import start_outside_message
+
+        return _fail(f"--start: {start_outside_message(args.start.x_m, args.start.y_m, site)}")
     key = _key(args, cfg, required=True, default=DEV_KEY if DEV_KEY.exists() else None)
     assert key is not None
     speed = 1.0 if args.speed is None else args.speed

@@ -226,9 +226,11 @@ def _fault_problems(faults: tuple[Fault, ...]) -> list[tuple[str, str]]:
 
 
 def site_problems(c: SimConfig, site: Site) -> list[tuple[str, str]]:
-    """Anchor ids the config names that the site does not have."""
+    """Anchor ids the config names that the site does not have, and a start off the site."""
     known = set(site.anchor_ids)
     p: list[tuple[str, str]] = []
+    if c.start is not None and not site.contains(c.start.x_m, c.start.y_m):
+        p.append(("start", start_outside_message(c.start.x_m, c.start.y_m, site)))
     for aid, _ in c.range_bias_mm:
         if aid not in known:
             p.append((f"range_bias_mm.{aid}", f"anchor {aid} is not on site '{site.name}'"))
@@ -239,6 +241,15 @@ def site_problems(c: SimConfig, site: Site) -> list[tuple[str, str]]:
         if aid not in known:
             p.append(("anchors_in_range", f"anchor {aid} is not on site '{site.name}'"))
     return p
+
+
+def start_outside_message(x_m: float, y_m: float, site: Site) -> str:
+    """Why a simulated rover cannot start at (x, y): off the site's floor."""
+    xs = [v[0] for v in site.boundary_m]
+    ys = [v[1] for v in site.boundary_m]
+    return (f"({x_m * 100:.1f}, {y_m * 100:.1f}) cm is outside site '{site.name}' (its "
+            f"boundary spans x {min(xs) * 100:.0f}..{max(xs) * 100:.0f} cm, "
+            f"y {min(ys) * 100:.0f}..{max(ys) * 100:.0f} cm)")
 
 
 def check_against_site(c: SimConfig, site: Site) -> None:

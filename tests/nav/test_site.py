@@ -168,6 +168,13 @@ def test_anchors_must_be_a_list_of_mappings() -> None:
     assert issue.field == "anchors[0]" and issue.line == 3
 
 
+@pytest.mark.parametrize("height", ["-1", "-99999", "5001"])
+def test_an_antenna_height_off_the_floor_or_above_a_mast_is_an_error(height: str) -> None:
+    (issue,) = issues_of(GOOD.replace("antenna_height_mm: 200", f"antenna_height_mm: {height}"))
+    assert (issue.line, issue.field) == (6, "rover.antenna_height_mm")
+    assert issue.message == f"expected 0..5000 mm above the floor; got {height}"
+
+
 def test_missing_keys() -> None:
     text = GOOD.replace(", y_mm: 3000", "").replace("rover: {radio_id: 9, ", "rover: {")
     issues = issues_of(text)

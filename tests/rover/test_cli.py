@@ -169,6 +169,7 @@ def test_a_served_rover_greets_a_new_host_at_once_where_start_puts_it() -> None:
     (["--sim", "--start", "1,2"], "X_CM,Y_CM,HEADING_DEG"),
     (["--sim", "--start", "1,2,nan"], "finite"),
     (["--sim", "--start=0,0,0", "--mission", str(MISSIONS / "zigzag.yaml")], "for serving"),
+    (["--sim", "--start", "99999,0,0"], "--start: (99999.0, 0.0) cm is outside site"),
 ])
 def test_bad_start_poses(args: list[str], expect: str) -> None:
     p = runner(*args)

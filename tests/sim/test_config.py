@@ -109,6 +109,13 @@ def test_faults_and_devices() -> None:
     assert got[0][1] == "faults[1]" and "overlaps" in got[0][2]
 
 
+def test_a_start_off_the_site_is_an_error_with_its_line() -> None:
+    got = issues("seed: 1\nstart: {x_cm: 99999, y_cm: 0, heading_deg: 0}\n", DEFAULT_SITE)
+    assert [(line, f) for line, f, _ in got] == [(2, "start")]
+    assert "outside site 'default'" in got[0][2]
+    parse_sim_config("start: {x_cm: 299, y_cm: 0, heading_deg: 0}\n", "t.yaml", DEFAULT_SITE)
+
+
 def test_site_check_names_unknown_anchors() -> None:
     got = issues("range_bias_mm: {999: 3}\nnlos: [{anchor: 5, bias_mm: 1, from_s: 0, to_s: 1}]\n"
                  "anchors_in_range: [101, 7]\n", DEFAULT_SITE)

@@ -296,9 +296,10 @@ def site_problems(
     if not math.isfinite(rover_antenna_height_m):
         problems.append(("rover.antenna_height_mm", "antenna height must be finite"))
     elif not 0.0 <= rover_antenna_height_m <= MAX_ANTENNA_HEIGHT_M:
+        limit_mm = MAX_ANTENNA_HEIGHT_M * 1000
+        got_mm = rover_antenna_height_m * 1000
         problems.append(("rover.antenna_height_mm",
-                         f"expected 0..{MAX_ANTENNA_HEIGHT_M * 1000:.0f} mm above the floor; "
-                         f"got {rover_antenna_height_m * 1000:g}"))
+                         f"expected 0..{limit_mm:.0f} mm above the floor; got {got_mm:g}"))
     if len(anchors) >= 3 and all(
         math.isfinite(v) for a in anchors for v in (a.x_m, a.y_m)
     ):

@@ -167,6 +167,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(exc.issues)
     except RoverError as exc:
         return _fail(str(exc))
+    except BrokenPipeError:  # stdout closed by a reader (| head): not our error to report
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at exit
+        return 141  # as a shell reports a SIGPIPE'd command
     except OSError as exc:
         return _fail(f"{exc.filename or ''}: {exc.strerror or exc}".lstrip(": "))
 

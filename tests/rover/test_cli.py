@@ -272,3 +272,16 @@ def test_a_start_that_fails_at_the_motors_ends_the_log_with_why(
     assert [r["k"] for r in log.records][:1] == ["hdr"]
     (end,) = log.of_kind("end")
     assert end["reason"].startswith("start failed: motor1: cannot write")
+
+
+def test_a_reader_that_closes_stdout_early_is_no_error(tmp_path: Path) -> None:
+    log = tmp_path / "run.jsonl"
+    assert main(["--sim", "--mission", str(MISSIONS / "straight-3m.yaml"), "--log",
+                 str(log)]) == 0
+    r, w = os.pipe()
+    os.close(r)  # as `| head` that has read enough: every write is EPIPE
+    with os.fdopen(w, "wb") as out:
+        p = subprocess.run([sys.executable, "-m", "rover_tui.rover.cli", "--replay", str(log)],
+                           cwd=ROOT, stdout=out, stderr=subprocess.PIPE, text=True,
+                           timeout=60, check=False)
+    assert (p.returncode, p.stderr) == (141, "")

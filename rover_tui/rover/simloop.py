@@ -173,10 +173,9 @@ class SimLoop:
         t0, wall0 = self.now_s, self.wall_clock()
         for link in self.links.values():
             link.service(self.now_s)
-        self._stop = False
         self.stopped = False
         try:
-            while not self._stop:
+            while not self._stop:  # a stop() before run() (a signal in between) counts
                 now = self.now_s
                 if self.client is not None and self.client.finished:
                     break
@@ -220,7 +219,7 @@ class SimLoop:
                 if t >= until_s:
                     break
         finally:
-            self.stopped = self._stop
+            self.stopped, self._stop = self._stop, False  # a later run() runs again
             if close:
                 now = self.now_s
                 core.close(now, "stopped")

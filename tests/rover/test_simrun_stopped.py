@@ -9,9 +9,12 @@ import time
 
 import pytest
 
+from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.rover.cli import main
-from rover_tui.rover.simrun import summary
-from tests.rover.helpers import MISSIONS, run_mission
+from rover_tui.rover.config import RoverConfig
+from rover_tui.rover.simrun import build, summary
+from rover_tui.sim.config import SimConfig
+from tests.rover.helpers import KEY, MISSIONS, mission, run_mission
 
 
 def test_a_stopped_run_is_aborted_at_its_sim_time_not_a_timeout() -> None:
@@ -64,3 +67,14 @@ def test_a_signal_stops_a_paced_mission_at_once(capsys: pytest.CaptureFixture[st
     assert result["fault"].startswith("stopped at ") and "s of simulated time" in result["fault"]
     assert result["fault"].endswith(f"({signum.name})")
     assert sent and ended - sent[0] < 1.0  # heard within a pacing slice (and some load)
+
+
+def test_a_stop_before_the_run_starts_is_not_lost() -> None:
+    # A signal between installing the handler and run(): the run must end at once.
+    run = build(DEFAULT_SITE, SimConfig(seed=1), RoverConfig(), mission=mission("straight-3m"),
+                key=KEY)
+    run.loop.stop("SIGTERM")
+    run.loop.run(run.limit_s, close=False)
+    assert run.loop.stopped and run.rig.now_s < 0.5
+    run.loop.run(2.0, close=False)  # the stop was used up: a later run runs
+    assert not run.loop.stopped and run.rig.now_s >= 2.0

@@ -148,8 +148,9 @@ class SimLoop:
             self._service_host()
             try:
                 ready, _, _ = self.select_fn([port.fileno()], [], [], wait)
-            except (OSError, ValueError):
-                ready = []
+            except (OSError, ValueError):  # the port went away: wait without it, don't spin
+                self.sleep_fn(wait)
+                continue
             if ready:
                 self._service_host()  # a listening socket is readable when a client waits
                 data = port.read_available()

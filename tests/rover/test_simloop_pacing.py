@@ -117,3 +117,23 @@ def test_a_served_rover_hears_a_stop_while_waiting_on_its_host_port() -> None:
     run.loop.run()
     assert len(timeouts) == 3 and max(timeouts) <= PACE_SLICE_S
     assert run.loop.stopped and run.loop.stop_reason == "stop requested"
+
+
+def test_a_host_port_that_fails_select_is_waited_out_not_spun_on() -> None:
+    wall = FakeWall()
+    selects: list[float] = []
+
+    def select_fn(r: list[int], w: list[int], x: list[int], timeout: float) -> tuple[
+            list[int], list[int], list[int]]:
+        selects.append(timeout)  # returns at once, as select on a closed descriptor does
+        assert len(selects) < 1000, "spinning: the fake wall clock only moves when slept on"
+        raise OSError(9, "Bad file descriptor")
+
+    run = build(DEFAULT_SITE, SimConfig(seed=1), RoverConfig(), key=KEY,
+                host_port=QuietHostPort(), speed=1.0)
+    run.loop.wall_clock, run.loop.select_fn, run.loop.sleep_fn = (
+        wall.clock, select_fn, wall.sleep)
+    start = wall.clock()
+    run.loop.run(1.0)  # one second of virtual time, paced at real time
+    assert run.rig.now_s >= 1.0 and wall.clock() - start >= 0.99
+    assert len(selects) <= 20  # slices of up to 0.1 s, not a spin until the wall clock moves

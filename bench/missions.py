@@ -381,9 +381,14 @@ def idle_loop_cpu_pct(seconds: float = 10.0, hz: float = 50.0) -> float:
             f"    nxt+={1.0 / hz}; select.select([],[],[],max(0.0,nxt-time.monotonic()))\n"
             "r=resource.getrusage(resource.RUSAGE_SELF)\n"
             "print(r.ru_utime+r.ru_stime-r0.ru_utime-r0.ru_stime)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    return 100.0 * float(out.stdout) / seconds
+    return 100.0 * _python_prints(code) / seconds
+
+
+def _python_prints(code: str, *argv: object) -> float:
+    """The number a fresh interpreter running ``code`` (with ``argv``) prints."""
+    out = subprocess.run([sys.executable, "-c", code, *map(str, argv)], capture_output=True,
+                         text=True, check=True)
+    return float(out.stdout)
 
 
 def cold_page_cost_us(pages: int = 2000, wakeups: int = 50) -> float:
@@ -401,13 +406,8 @@ def cold_page_cost_us(pages: int = 2000, wakeups: int = 50) -> float:
             "    s=sum(m[i] for i in idx)\n"
             "r=resource.getrusage(resource.RUSAGE_SELF)\n"
             "print((r.ru_utime+r.ru_stime-r0.ru_utime-r0.ru_stime)/w)")
-
-    def per_wake(spread: int) -> float:
-        out = subprocess.run([sys.executable, "-c", code, str(spread), str(pages),
-                              str(wakeups)], capture_output=True, text=True, check=True)
-        return float(out.stdout)
-
-    return 1e6 * (per_wake(1) - per_wake(0)) / pages
+    spread, one = _python_prints(code, 1, pages, wakeups), _python_prints(code, 0, pages, wakeups)
+    return 1e6 * (spread - one) / pages
 
 
 def variants(seconds: float = 12.0, rounds: int = 3) -> int:

@@ -5,7 +5,7 @@ config, ``rover.config``; the simulator's, ``sim.config_yaml``), so that every p
 name its file, line and dotted field (``devices.rcm.baud``) and all problems are reported
 at once (``errors.Issue``). It also remembers the line of every field it read
 (``lines``), for problems found later from the values alone (range checks). It knows
-nothing about what the fields mean.
+nothing about what the fields mean. ``read_text`` reads such a file first.
 """
 
 from __future__ import annotations
@@ -13,11 +13,22 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 import yaml
 
-from rover_tui.errors import Issue
+from rover_tui.errors import ConfigError, Issue
+
+
+def read_text(path: str | Path, what: str) -> str:
+    """A file a person wrote, as UTF-8 text; unreadable or not UTF-8 is a ``ConfigError``
+    naming the file ("cannot read <what>: ..."; a decode error gives the byte offset)."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ConfigError(Issue(f"cannot read {what}: {reason}", file=str(path))) from None
 
 
 def kind_of(node: yaml.Node, value: Any = None) -> str:

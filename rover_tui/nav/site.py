@@ -60,6 +60,7 @@ from numpy.typing import NDArray
 
 from rover_tui.errors import ConfigError, Issue, RoverError
 from rover_tui.nav.geometry import point_in_polygon
+from rover_tui.yaml_walk import read_text
 
 __all__ = [
     "DEFAULT_SITE",
@@ -546,13 +547,7 @@ def _line_for(
 def load_site(path: str | Path) -> Site:
     """Read and parse a site file; an unreadable or non-UTF-8 file is a :class:`ConfigError`
     too (the decode error names the byte offset), as for rover configs and missions."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise ConfigError(Issue(f"cannot read site file: {reason}", file=str(p))) from exc
-    return parse_site(text, filename=str(p))
+    return parse_site(read_text(path, "site file"), filename=str(path))
 
 
 DEFAULT_SITE = Site(

@@ -33,6 +33,7 @@ the rover's start-up stays light.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -40,7 +41,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -260,14 +261,21 @@ def _key(args: argparse.Namespace, cfg: Any, *, required: bool,
         raise _from_config(exc, cfg, "link.key_file") from None
 
 
-def _log_error(exc: OSError, path: str | Path, cfg: Any, args: argparse.Namespace
-               ) -> RoverError:
-    """A run log that cannot be opened or written, named with where it was set."""
-    reason = exc.strerror or str(exc)
-    if exc.filename is not None and str(exc.filename) != str(path):
-        reason = f"{exc.filename}: {reason}"  # e.g. its folder cannot be made
-    where = " (--log)" if getattr(args, "log", None) else _named_by(cfg, "log.path")
-    return RoverError(f"{path}: cannot write the run log: {reason}{where}")
+@contextlib.contextmanager
+def _run_log_errors(path: str | Path | None, cfg: Any, args: argparse.Namespace
+                    ) -> Iterator[None]:
+    """Around the start-up step that opens the run log, its only file: an ``OSError`` is the
+    log's, named with where it was set (``--log`` or the config's line)."""
+    try:
+        yield
+    except OSError as exc:
+        if path is None:
+            raise
+        reason = exc.strerror or str(exc)
+        if exc.filename is not None and str(exc.filename) != str(path):
+            reason = f"{exc.filename}: {reason}"  # e.g. its folder cannot be made
+        where = " (--log)" if getattr(args, "log", None) else _named_by(cfg, "log.path")
+        raise RoverError(f"{path}: cannot write the run log: {reason}{where}") from None
 
 
 # -- hardware -----------------------------------------------------------------------------
@@ -289,15 +297,11 @@ def _hardware(args: argparse.Namespace) -> int:
     now = clock()
     log_path = None if cfg.log.path is None else \
         str(cfg.log.path).replace("{boot}", f"{boot:016x}")
-    try:
+    with _run_log_errors(log_path, cfg, args):
         if log_path is not None:
             log = RunLog(log_path)
         core = RoverCore(cfg, site, key, boot_id=boot, start_s=now, log=log)
         core.write_header(now, config=cfg.source, argv=sys.argv[1:])
-    except OSError as exc:
-        if log_path is None:  # the log is the only file here
-            raise
-        raise _log_error(exc, log_path, cfg, args) from None
     try:
         motors = make_motors(cfg.motors, cfg.safety.watchdog_s)
     except BaseException as exc:
@@ -365,12 +369,8 @@ def _build(args: argparse.Namespace, site: Any, sim: Any, cfg: Any, log_path: Pa
     """``simrun.build``, whose only file is the run log: an OSError names the log."""
     from rover_tui.rover.simrun import build
 
-    try:
+    with _run_log_errors(log_path, cfg, args):
         return build(site, sim, cfg, log_path=log_path, **kw)
-    except OSError as exc:
-        if log_path is None:
-            raise
-        raise _log_error(exc, log_path, cfg, args) from None
 
 
 def _sim_mission(cfg: Any, site: Any, sim: Any, mission: Any, key: bytes | None,

@@ -39,7 +39,7 @@ from rover_tui.nav.ekf import ENGINES, EkfParams
 from rover_tui.nav.executor import ExecutorParams
 from rover_tui.nav.ranging import POLICIES
 from rover_tui.rover.yaml_walk import Reader, section
-from rover_tui.yaml_walk import Walker
+from rover_tui.yaml_walk import Walker, read_text
 
 FILTER_KINDS = ("ekf", "thesis")
 XBEE_MODES = {"transparent": 0, "api1": 1, "api2": 2}
@@ -394,13 +394,7 @@ def _motors(r: Reader, node: yaml.Node) -> MotorsConfig:
 
 def load_config(path: str | Path) -> RoverConfig:
     """Read and parse a rover config file; an unreadable file is a ``ConfigError`` too."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise ConfigError(Issue(f"cannot read rover config: {reason}", file=str(p))) from None
-    return parse_config(text, str(p))
+    return parse_config(read_text(path, "rover config"), str(path))
 
 
 def kwargs(pairs: tuple[tuple[str, float], ...]) -> dict[str, Any]:

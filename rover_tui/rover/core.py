@@ -13,7 +13,8 @@ select) and ``SimLoop`` (virtual clock, event jumps) drive exactly the same code
 Contract for a loop:
 
 * ``port_opened(name, now_s)`` / ``port_lost(name, now_s, detail)`` when a device port
-  opens or fails ("rcm", "imu"; the host port needs neither); ``port_note(name, now_s,
+  opens or fails ("rcm", "imu"; the host port needs neither; ``port_state`` takes a
+  ``PolledLink``'s ``on_state`` arguments and calls the one that fits); ``port_note(name, now_s,
   text, error=...)`` for what the sessions cannot see (a port that never opened, one open
   again, the host port's changes), once per change, not per retry;
 * ``receive(name, data, t_s)`` for every read, then ``take_writes()`` and write them at once
@@ -50,6 +51,7 @@ from rover_tui.link.hostlink_session import (
     RoverEvent,
     RoverLinkConfig,
 )
+from rover_tui.link.transport import LinkState
 from rover_tui.link.xbee import make_radio_adapter
 from rover_tui.nav.executor import EventKind, ExecutorEvent
 from rover_tui.nav.site import Site
@@ -171,6 +173,13 @@ class RoverCore:
         elif port == "imu":
             self.imu.port_lost(now_s, detail)
         self._after_input(now_s)
+
+    def port_state(self, port: str, state: LinkState, detail: str, now_s: float) -> None:
+        """A device port's ``PolledLink`` state change: opened, or lost (else nothing)."""
+        if state is LinkState.OPEN:
+            self.port_opened(port, now_s)
+        elif state is LinkState.LOST:
+            self.port_lost(port, now_s, detail)
 
     def port_note(self, port: str, now_s: float, text: str, *, error: bool) -> None:
         """A loop's word on a port (``realtime.PortWatch``): an event, logged and sent to

@@ -159,20 +159,16 @@ class PortWatch:
             if self.shown == "down":
                 self._tell(now, "open", error=False)
             self.shown = "open"
-            if self.device:
-                self.core.port_opened(self.name, now)
-        elif state is LinkState.LOST:
-            if self.shown != "down":
-                retry = f"retrying, backing off to every {self.backoff.max_s:g} s"
-                if self.shown is None:
-                    why = self._why or detail.rpartition("; retry")[0] or detail
-                    self._tell(now, f"cannot open ({why}); {retry}", error=True)
-                else:  # the sessions log a lost device themselves (RCM.LOST)
-                    why = detail.rpartition("; retry")[0] or detail
-                    self._tell(now, f"lost ({why}); {retry}", error=True, log=not self.device)
-                self.shown = "down"
-            if self.device:
-                self.core.port_lost(self.name, now, detail)
+        elif state is LinkState.LOST and self.shown != "down":  # once, not per retry
+            retry = f"retrying, backing off to every {self.backoff.max_s:g} s"
+            why = detail.rpartition("; retry")[0] or detail
+            if self.shown is None:
+                self._tell(now, f"cannot open ({self._why or why}); {retry}", error=True)
+            else:  # the sessions log a lost device themselves (RCM.LOST)
+                self._tell(now, f"lost ({why}); {retry}", error=True, log=not self.device)
+            self.shown = "down"
+        if self.device:
+            self.core.port_state(self.name, state, detail, now)
 
     def _tell(self, now_s: float, what: str, *, error: bool, log: bool = True) -> None:
         text = f"{self.name} {self.url}: {what}"
@@ -204,17 +200,6 @@ class RealtimeLoop:
         self.late_ticks = 0
         self._stop = False
         self._tripped = False
-
-    @staticmethod
-    def link_callback(core: RoverCore, name: str, clock: Callable[[], float]
-                      ) -> Callable[[LinkState, str], None]:
-        """An ``on_state`` for a device's PolledLink: tells the core about (re)opens."""
-        def on_state(state: LinkState, detail: str) -> None:
-            if state is LinkState.OPEN:
-                core.port_opened(name, clock())
-            elif state is LinkState.LOST:
-                core.port_lost(name, clock(), detail)
-        return on_state
 
     def stop(self) -> None:
         self._stop = True

@@ -245,12 +245,6 @@ class LogRead:
     def of_kind(self, kind: str) -> Iterator[dict[str, Any]]:
         return (r for r in self.records if r.get("k") == kind)
 
-    @property
-    def header(self) -> dict[str, Any] | None:
-        """The first run's header (None if the log does not start with one)."""
-        first = self.records[0] if self.records else None
-        return first if first is not None and first.get("k") == "hdr" else None
-
     def runs(self) -> list[range]:
         """The indices of each run's records, in order: a run starts at its ``hdr`` record
         (``--log`` appends). Records before the first header, if any, form the first run

@@ -76,12 +76,7 @@ class SimLoop:
         self.on_tick: Callable[[float], None] | None = None  # called after each tick
 
     def _on_state(self, name: str) -> Callable[[LinkState, str], None]:
-        def on_state(state: LinkState, detail: str) -> None:
-            if state is LinkState.OPEN:
-                self.core.port_opened(name, self.rig.now_s)
-            elif state is LinkState.LOST:
-                self.core.port_lost(name, self.rig.now_s, detail)
-        return on_state
+        return lambda state, detail: self.core.port_state(name, state, detail, self.rig.now_s)
 
     def stop(self, reason: str = "stop requested") -> None:
         """End ``run()`` at its next step (or pacing slice); safe in a signal handler."""

@@ -25,8 +25,10 @@ from typing import Literal
 
 from rover_tui.errors import ConfigError, Issue
 from rover_tui.link.rcm.constants import PII_CONVERSATION_S
+from rover_tui.nav.mission.plan import bounds_text
 from rover_tui.nav.site import Site
 from rover_tui.nav.types import Pose2D
+from rover_tui.yaml_walk import read_text
 
 PII_MAX_RANGE_M: dict[int, float] = {4: 35, 5: 60, 6: 88, 7: 125, 8: 177, 9: 250, 10: 354}
 RCM_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)  # §1.1
@@ -245,11 +247,8 @@ def site_problems(c: SimConfig, site: Site) -> list[tuple[str, str]]:
 
 def start_outside_message(x_m: float, y_m: float, site: Site) -> str:
     """Why a simulated rover cannot start at (x, y): off the site's floor."""
-    xs = [v[0] for v in site.boundary_m]
-    ys = [v[1] for v in site.boundary_m]
-    return (f"({x_m * 100:.1f}, {y_m * 100:.1f}) cm is outside site '{site.name}' (its "
-            f"boundary spans x {min(xs) * 100:.0f}..{max(xs) * 100:.0f} cm, "
-            f"y {min(ys) * 100:.0f}..{max(ys) * 100:.0f} cm)")
+    return (f"({x_m * 100:.1f}, {y_m * 100:.1f}) cm is outside site '{site.name}'; "
+            f"{bounds_text(site.boundary_m)}")
 
 
 def check_against_site(c: SimConfig, site: Site) -> None:
@@ -269,10 +268,4 @@ def parse_sim_config(text: str, filename: str = "<string>", site: Site | None = 
 def load_sim_config(path: str | Path, site: Site | None = None) -> SimConfig:
     """Read and parse a sim config file; an unreadable or non-UTF-8 file is a ConfigError
     too (the decode error names the byte offset), as for rover configs and missions."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise ConfigError(Issue(f"cannot read sim config: {reason}", file=str(p))) from None
-    return parse_sim_config(text, str(p), site)
+    return parse_sim_config(read_text(path, "sim config"), str(path), site)

@@ -28,7 +28,8 @@ def square_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_the_log_holds_every_kind_of_record(square_log: Path) -> None:
     log = read_log(square_log)
-    assert not log.torn_tail and log.header is not None
+    assert not log.torn_tail and log.records[0]["k"] == "hdr" and log.runs() == [
+        range(len(log.records))]
     kinds = {r["k"] for r in log.records}
     assert {"hdr", "rng", "imu", "tick", "op", "plan", "ev", "truth", "end"} <= kinds
     rng = next(log.of_kind("rng"))

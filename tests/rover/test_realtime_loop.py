@@ -59,7 +59,8 @@ def build(name: str, sim: SimConfig | None = None, rover: RoverConfig | None = N
     clock = lambda: rig.now_s
     core = RoverCore(rover or RoverConfig(), DEFAULT_SITE, KEY, boot_id=9, start_s=0.0)
     client = MissionClient(KEY, encode_plan(m))
-    ports = {name: PolledLink(f"sim://{name}", RealtimeLoop.link_callback(core, name, clock),
+    ports = {name: PolledLink(f"sim://{name}",
+                              lambda s, d, name=name: core.port_state(name, s, d, clock()),
                               opener=rig.open_port) for name in ("rcm", "imu")}
     ports["host"] = ClientPort(client, rig)  # type: ignore[assignment]
     loop = RealtimeLoop(core, ports, SimDriver(rig.motors), clock=clock,

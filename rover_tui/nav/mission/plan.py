@@ -192,7 +192,8 @@ def _goto_here_issue(step: Step, index: int, file: str | None) -> Issue:
     )
 
 
-def _bounds_text(polygon: tuple[tuple[float, float], ...]) -> str:
+def bounds_text(polygon: tuple[tuple[float, float], ...]) -> str:
+    """"the site spans x A..B cm, y C..D cm": where a position off the site could go."""
     xs = [p[0] * 100 for p in polygon]
     ys = [p[1] * 100 for p in polygon]
     return (
@@ -226,7 +227,7 @@ def _boundary_issues(
         issues.append(
             Issue(
                 f"start: {what} ({_fmt(_cm(origin.x_m))}, {_fmt(_cm(origin.y_m))}) cm is "
-                f"outside the site; {_bounds_text(polygon)}",
+                f"outside the site; {bounds_text(polygon)}",
                 file=file,
                 line=None if start_given else mission.start_line,
                 field="start",
@@ -248,7 +249,7 @@ def _boundary_issues(
                 f"{kind}: the path leaves the site near ({_fmt(_cm(out[0]))}, "
                 f"{_fmt(_cm(out[1]))}) cm on the way from ({_fmt(_cm(leg.start.x_m))}, "
                 f"{_fmt(_cm(leg.start.y_m))}) to ({_fmt(_cm(leg.end.x_m))}, "
-                f"{_fmt(_cm(leg.end.y_m))}) cm; {_bounds_text(polygon)}",
+                f"{_fmt(_cm(leg.end.y_m))}) cm; {bounds_text(polygon)}",
                 file=file,
                 line=step.line,
                 step=leg.step_index + 1,
@@ -292,7 +293,7 @@ def path_issues(mission: Mission, site: SiteLike | None = None) -> list[Issue]:
             issues.append(
                 Issue(
                     f"goto: ({_fmt(_cm(step.x_m))}, {_fmt(_cm(step.y_m))}) cm is outside the "
-                    f"site; {_bounds_text(tuple(site.boundary_m))}",
+                    f"site; {bounds_text(tuple(site.boundary_m))}",
                     file=file,
                     line=step.line,
                     step=i + 1,

@@ -82,6 +82,7 @@ class ImuStats:
     samples: int = 0
     lost_samples: int = 0  # packet-counter gaps
     no_euler: int = 0
+    bad_yaw: int = 0  # a NaN or infinite yaw (a garbled frame that passed the checksum)
     bad_frames: int = 0
     errors: int = 0
     bring_ups: int = 0
@@ -275,6 +276,11 @@ class ImuSession:
         if pc is not None and self._last_pc is not None:
             self.stats.lost_samples += (pc - self._last_pc - 1) & 0xFFFF
         self._last_pc = pc
+        if not math.isfinite(euler_deg[2]):
+            # Not a sample: the yaw filter and the EKF would drop it, but it must not keep
+            # the IMU "fresh" either, or a device sending only these would never fault.
+            self.stats.bad_yaw += 1
+            return None
         yaw = math.radians(euler_deg[2])
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))
         self.stats.samples += 1

@@ -108,7 +108,9 @@ def summary(run: SimRun, *, wall_s: float, cpu_s: float) -> dict[str, Any]:
         reason = (f"stopped at {run.rig.now_s:.1f} s of simulated time "
                   f"({run.loop.stop_reason})")
     elif client is not None and not client.finished:
-        reason = f"did not finish within {run.limit_s:.0f} s of simulated time"
+        ran = run.rig.now_s  # the caller may have stopped it before the mission's limit
+        limit = "" if ran >= run.limit_s else f" (the mission's limit is {run.limit_s:.0f} s)"
+        reason = f"did not finish within {ran:.1f} s of simulated time{limit}"
     steps_done = 0
     faults: list[str] = []
     for kind, message in run.core.executor_history:

@@ -121,3 +121,16 @@ def test_a_reboot_while_measuring_is_configured_again() -> None:
     assert s.events[-1].code == "BOOT" and s.state is ImuState.CONFIGURING
     s.port_lost(6.0, "gone")
     assert s.state is ImuState.OFFLINE and s.events[-1].code == "LOST"
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_yaw_is_not_a_sample_and_does_not_keep_the_imu_fresh(bad: float) -> None:
+    s = ImuSession(rate_hz=100)
+    measuring(s)
+    assert len(s.feed(sample(0), 0.10)) == 1
+    got = s.feed(b"".join(sample(k, bad) for k in range(1, 40)), 0.50)
+    assert got == [] and s.stats.bad_yaw == 39 and s.stats.samples == 1
+    assert s.last_sample_t_s is not None and s.last_sample_t_s < 0.2
+    assert not s.fresh(0.50, 0.2)
+    (ok,) = s.feed(sample(40, 12.0), 0.51)  # the counter ran on: no samples were lost
+    assert ok.yaw_rad == pytest.approx(math.radians(12.0)) and s.stats.lost_samples == 0

@@ -28,7 +28,9 @@ def test_a_stopped_run_is_aborted_at_its_sim_time_not_a_timeout() -> None:
 def test_a_run_that_ended_on_its_own_is_not_stopped() -> None:
     run, s = run_mission("straight-3m", 1, until_s=3.0)  # the caller's limit: not a stop
     assert not run.loop.stopped and s["status"] == "fault"
-    assert s["fault"].startswith("did not finish within")
+    limit = f"{run.limit_s:.0f}"
+    assert s["fault"] == ("did not finish within 3.0 s of simulated time "
+                          f"(the mission's limit is {limit} s)")
     run, s = run_mission("straight-3m", 1)
     run.loop.stop()  # a signal after the end changes nothing
     assert s["status"] == "completed" == summary(run, wall_s=0, cpu_s=0)["status"]

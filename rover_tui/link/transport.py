@@ -113,8 +113,10 @@ def open_port(
     """Open ``url`` (device path, pty path, ``loop://``, ``socket://h:p``, ``spy://...``).
 
     8 data bits, no parity, 1 stop bit, no flow control. ``timeout=0`` (the default) makes
-    ``read()`` non-blocking; ``write_timeout`` bounds a write to a stalled port. Any failure
-    raises TransportError naming the URL.
+    ``read()`` non-blocking; ``write_timeout`` bounds a write to a stalled port. A device
+    is opened exclusively (``flock``): a second program on the same port (a runner started
+    by hand beside the service) fails to open it instead of splitting its bytes. Any
+    failure raises TransportError naming the URL.
     """
     try:
         port: Port = serial.serial_for_url(
@@ -128,6 +130,7 @@ def open_port(
             dsrdtr=False,
             timeout=timeout,
             write_timeout=write_timeout,
+            exclusive=True,
         )
     except _IO_ERRORS as exc:
         raise TransportError(f"cannot open {url!r} at {baudrate} baud: {exc}") from exc

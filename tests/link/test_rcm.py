@@ -548,3 +548,24 @@ def test_thesis_snapshot_fields_decode_with_their_own_crc() -> None:
         0x31D0,
         186514,
     )
+
+
+@pytest.mark.parametrize("damage", ["false sync", "flipped length"])
+def test_a_length_claiming_later_frames_does_not_hold_them_back(damage: str) -> None:
+    """Found by fault injection: a false ``A5 A5 05 00`` (1280 bytes) held back the next 72
+    frames until its span was complete; a flipped length byte of a real frame, 57."""
+    good = rcm.encode(THESIS_RANGE_INFO)
+    if damage == "false sync":
+        bad = b"\xa5\xa5\x05\x00\x00\x01"
+    else:
+        bad = bytearray(good)
+        bad[2] ^= 0x04  # 0x0030 -> 0x0430: 1072 bytes
+        bad = bytes(bad)
+    decoder = rcm.RcmDecoder()
+    out = decoder.feed(bad)  # nothing to tell yet: it may be a frame
+    assert out == []
+    out = decoder.feed(good)  # the first whole frame that checks gives it away
+    assert [type(m) for m in out] == [BadFrame, rcm.RangeInfo]
+    assert out[0].reason == "bad_length" and out[0].offset == 0  # type: ignore[union-attr]
+    assert decoder.feed(good) == [THESIS_RANGE_INFO]
+    assert decoder.stats.frames == 2 and decoder.stats.rejected == {"bad_length": 1}

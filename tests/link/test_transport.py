@@ -268,6 +268,19 @@ def test_open_port_on_a_pty_and_a_socket_has_a_fileno(
             port.close()
 
 
+def test_a_device_another_program_holds_open_is_refused(ptys: list[PtyPeer]) -> None:
+    peer = PtyPeer()
+    ptys.append(peer)
+    first = open_port(peer.path)
+    try:
+        with pytest.raises(TransportError, match="exclusively lock") as info:
+            open_port(peer.path)  # a second runner beside the service
+        assert repr(peer.path) in str(info.value)
+    finally:
+        first.close()
+    open_port(peer.path).close()  # free again once the first has closed it
+
+
 def test_read_available_reports_a_hung_up_pty_instead_of_spinning(ptys: list[PtyPeer]) -> None:
     peer = PtyPeer()
     ptys.append(peer)

@@ -706,3 +706,18 @@ def test_encode_rejects_bad_values_by_name(msg: xbus.XbusMessage, field: str) ->
 def test_encode_rejects_foreign_objects() -> None:
     with pytest.raises(LinkProtocolError, match="not an Xbus message"):
         xbus.encode(object())  # type: ignore[arg-type]
+
+
+def test_an_extended_length_claiming_later_frames_does_not_hold_them_back() -> None:
+    """Found by fault injection: ``FA FF 36 FF 07 F0`` (a 2032-byte MTData2) held back the
+    next 69 samples, 0.7 s at 100 Hz, past the runner's IMU timeout."""
+    good = xbus.encode(SPEC_MTDATA2)
+    decoder = xbus.XbusDecoder()
+    assert decoder.feed(h("FA FF 36 FF 07 F0") + good[:10]) == []
+    out = decoder.feed(good[10:])
+    assert [type(m) for m in out] == [BadFrame, MtData2]
+    assert out[0].reason == "bad_length" and out[0].offset == 0  # type: ignore[union-attr]
+    assert decoder.feed(good) == [SPEC_MTDATA2]
+    # A frame for another bus id is no evidence (an 8-bit checksum matches 1 in 256).
+    other = xbus.XbusDecoder()
+    assert other.feed(h("FA FF 36 FF 07 F0") + raw_frame(0x36, b"\x00" * 8, bid=0x01)) == []

@@ -363,6 +363,20 @@ def decode_frame(frame: bytes, offset: int = 0) -> RcmMessage | BadFrame:
     return result
 
 
+def _holds_checked_frame(buf: bytearray, start: int, stop: int) -> bool:
+    """Whether a whole frame with a matching CRC lies in ``buf[start:stop]``."""
+    k = buf.find(SYNC, start, stop)
+    while 0 <= k <= stop - 6:
+        length = (buf[k + 2] << 8) | buf[k + 3]
+        end = k + length + 6
+        if (MIN_PAYLOAD_BYTES <= length <= MAX_PAYLOAD_BYTES and end <= stop
+                and binascii.crc_hqx(buf[k + 4 : end - 2], 0)
+                == (buf[end - 2] << 8) | buf[end - 1]):
+            return True
+        k = buf.find(SYNC, k + 1, stop)
+    return False
+
+
 class RcmDecoder:
     """Incremental UART decoder (docs/architecture.md "Stream decoder contract").
 
@@ -406,6 +420,16 @@ class RcmDecoder:
                 pos = i + 1
                 continue
             end = i + length + 6
+            # A false sync or a corrupted length claims bytes of later frames: a whole frame
+            # that checks inside its span says so, and rejecting it then, not when its span
+            # is complete, keeps those frames from being held back (seconds of ranges). The
+            # same test whether the span is complete or not: chunking changes nothing.
+            stop = min(n, end)
+            if buf.find(SYNC, i + 2, stop) >= 0 and _holds_checked_frame(buf, i + 2, stop):
+                out.append(self._reject("bad_length", i, i + 4, f"length field {length} runs "
+                                        "past a whole frame that checks"))
+                pos = i + 1
+                continue
             if end > n:
                 break
             if crc_hqx(buf[i + 4 : end - 2], 0) != (buf[end - 2] << 8) | buf[end - 1]:

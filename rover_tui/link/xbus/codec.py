@@ -280,6 +280,23 @@ def decode_frame(frame: bytes, offset: int = 0) -> XbusMessage | BadFrame:
     return result
 
 
+def _holds_checked_frame(buf: bytearray, start: int, stop: int, bid: int) -> bool:
+    """Whether a whole frame for ``bid`` whose checksum sums to 0 lies in ``buf[start:stop]``
+    (the bus id too: an 8-bit checksum alone matches 1 time in 256)."""
+    k = buf.find(PREAMBLE, start, stop)
+    while 0 <= k <= stop - 5:
+        if buf[k + 1] == bid:
+            length, head = buf[k + 3], 4
+            if length == 0xFF and k + 6 <= stop:
+                length, head = (buf[k + 4] << 8) | buf[k + 5], 6
+            end = k + head + length + 1
+            if (length != 0xFF or head == 6) and end <= stop \
+                    and not sum(buf[k + 1 : end]) & 0xFF:
+                return True
+        k = buf.find(PREAMBLE, k + 1, stop)
+    return False
+
+
 class _StreamDecoder:
     """The incremental decoder of both public decoders below (docs/architecture.md "Stream
     decoder contract"); ``_slots`` set: MTData2 frames come out as rows."""
@@ -332,6 +349,16 @@ class _StreamDecoder:
                     pos = i + 1
                     continue
             end = i + head + length + 1
+            # A false preamble or a corrupted length claims later frames' bytes (an extended
+            # length: up to 2 kB, 0.7 s of samples): a whole frame that checks inside its
+            # span rejects it at once; the same test complete or not (chunking invariant).
+            stop = min(n, end)
+            if buf.find(PREAMBLE, i + 1, stop) >= 0 and \
+                    _holds_checked_frame(buf, i + 1, stop, buf[i + 1]):
+                out.append(self._reject("bad_length", i, i + head, f"length {length} runs "
+                                        "past a whole frame that checks"))
+                pos = i + 1
+                continue
             if end > n:
                 break
             if sum(buf[i + 1 : end]) & 0xFF:

@@ -31,11 +31,12 @@ from typing import Any
 import yaml
 
 from rover_tui.errors import ConfigError, Issue
+from rover_tui.link.hostlink_auth import DEV_KEY_FILE
 
 __all__ = ["API_MODES", "DEV_KEY_FILE", "THEMES", "Settings", "load_settings"]
 
 THEMES = {"dark": "textual-dark", "light": "textual-light"}
-DEV_KEY_FILE = Path(__file__).resolve().parents[1] / "configs" / "dev-link.key"
+
 """The development key the simulated rover uses by default (committed, not secret)."""
 API_MODES = (0, 1, 2)
 

@@ -97,6 +97,11 @@ def key_from_hex(text: str, *, source: str = "link key", file: str | None = None
     return check_key(bytes.fromhex(digits), source=source, file=file)
 
 
+DEV_KEY_FILE = Path(__file__).resolve().parents[1] / "data" / "dev-link.key"
+"""The public development key (package data, so a plain install finds it too): what the
+simulated rover and the TUI use out of the box. Never a real rover's key."""
+
+
 def load_key_file(path: str | os.PathLike[str]) -> bytes:
     """Read a key file: hex text on one or more lines; lines starting with ``#`` are
     comments. A missing or unreadable file is a ``ConfigError``."""
@@ -105,9 +110,12 @@ def load_key_file(path: str | os.PathLike[str]) -> bytes:
         text = p.read_text(encoding="ascii")
     except FileNotFoundError:
         raise ConfigError(Issue("link key file not found", file=str(p), field="key")) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(Issue(f"cannot read link key file ({type(exc).__name__}): "
-                                "expected hex text", file=str(p), field="key")) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(Issue(f"link key file is not hex text (byte {exc.start} is not "
+                                "ASCII)", file=str(p), field="key")) from None
+    except OSError as exc:
+        raise ConfigError(Issue(f"cannot read link key file: {exc.strerror or exc}",
+                                file=str(p), field="key")) from None
     lines = [ln for ln in text.splitlines() if not ln.lstrip().startswith("#")]
     return key_from_hex("\n".join(lines), source="link key file", file=str(p))
 

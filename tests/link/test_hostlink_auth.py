@@ -113,8 +113,10 @@ def test_key_file_problems_name_the_file(tmp_path: Path) -> None:
     assert err.value.issues[0].file == str(tmp_path / "missing.key")
     binary = tmp_path / "binary.key"
     binary.write_bytes(bytes(range(200, 240)))
-    with pytest.raises(ConfigError, match="expected hex text"):
+    with pytest.raises(ConfigError, match=r"not hex text \(byte 0 is not ASCII\)"):
         load_key_file(binary)
+    with pytest.raises(ConfigError, match="cannot read link key file: Is a directory"):
+        load_key_file(tmp_path)  # as for a file it may not read: the OS's reason
     short = tmp_path / "short.key"
     short.write_text("abcd\n")
     with pytest.raises(ConfigError, match="too short") as err:

@@ -76,6 +76,11 @@ class SensorHealth:
     """Time of the last valid position fix / range update the estimate used."""
     last_imu_t_s: float | None = None
     """Time of the last IMU sample."""
+    position_lost: str = ""
+    """Why the ranging device is gone now (its port was lost), "" while it is there: a
+    forward leg stops at once instead of driving on dead reckoning to its timeout."""
+    imu_lost: str = ""
+    """The same for the IMU."""
 
 
 class EventKind(Enum):
@@ -175,6 +180,10 @@ def stale_sensors(
     """The fault, and why, when a sensor the leg needs is missing or older than its limit."""
     h = health
     p = params
+    if need_position and h.position_lost:
+        return FaultKind.POSITION_LOST, h.position_lost
+    if need_imu and h.imu_lost:
+        return FaultKind.IMU_SILENT, h.imu_lost
     if need_position:
         if not have_estimate or h.last_position_t_s is None:
             return FaultKind.POSITION_LOST, "no position estimate yet"

@@ -1,6 +1,7 @@
 """``rover-runner``: the headless rover program (hardware, simulation, replay).
 
     rover-runner --config FILE                       run on the rover's hardware
+    rover-runner --config FILE --motors-off          every motor channel off, then exit
     rover-runner --sim --mission FILE [--site FILE] [--sim-config FILE] [--seed N]
                  [--config FILE] [--log FILE] [--speed max|realtime|X]
     rover-runner --sim [--serve tcp|pty] [--host H] [--port N] [--key-file FILE]
@@ -48,7 +49,8 @@ from typing import Any
 from rover_tui.errors import ConfigError, Issue, RoverError
 
 PROG = "rover-runner"
-DEV_KEY = Path(__file__).resolve().parents[2] / "configs" / "dev-link.key"
+PORT_RETRY_MAX_S = 1.0  # a device plugged back in is found within a second (a failed open
+# of a missing path costs nothing)
 
 
 def _speed(text: str) -> float:
@@ -97,6 +99,10 @@ def parser() -> argparse.ArgumentParser:
     mode.add_argument("--config", help="rover config YAML (hardware; optional with --sim)")
     mode.add_argument("--sim", action="store_true", help="run on the simulator")
     mode.add_argument("--replay", metavar="LOG", help="re-run the navigation core on a log")
+    mode.add_argument("--motors-off", action="store_true",
+                      help="with --config: duty 0 and disable every motor channel, then exit "
+                           "(after a runner died without stopping them; the systemd unit's "
+                           "ExecStopPost)")
     sim = p.add_argument_group("simulation")
     sim.add_argument("--mission", help="mission YAML to run with no host")
     sim.add_argument("--site", help="site YAML (default: the config's, else the thesis site)")
@@ -112,7 +118,7 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--host", help="TCP address to serve on (default: 127.0.0.1)")
     sim.add_argument("--port", type=_port, help="TCP port (default 0: any free port)")
     sim.add_argument("--key-file", help="link key file (default: the config's, else "
-                                        "configs/dev-link.key when serving)")
+                                        "the package's public development key when serving)")
     sim.add_argument("--start", type=_start, metavar="X_CM,Y_CM,HEADING_DEG",
                      help="where the simulated rover starts when serving (default: the sim "
                           "config's start)")
@@ -137,8 +143,13 @@ def _check_modes(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
                          if getattr(args, n) is not None and getattr(args, n) is not False)
 
     if args.replay:
-        if extra := given(("config", "sim", "site", "key_file", *_SIM_ONLY)):
+        if extra := given(("config", "sim", "site", "key_file", "motors_off", *_SIM_ONLY)):
             p.error(f"--replay LOG takes no other options; got {extra}")
+    elif args.motors_off:
+        if not args.config:
+            p.error("--motors-off needs --config FILE (where the motor channels are)")
+        if extra := given(("sim", "site", "key_file", *_SIM_ONLY)):
+            p.error(f"--config FILE --motors-off takes no other options; got {extra}")
     elif not args.sim:
         if extra := given(_SIM_ONLY):
             p.error(f"{extra}: only with --sim")
@@ -161,6 +172,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _replay(args.replay)
         if args.sim:
             return _sim(args)
+        if args.motors_off:
+            return _motors_off(args)
         if args.config:
             return _hardware(args)
         return _fail("give --config FILE (hardware), --sim (simulation) or --replay LOG")
@@ -168,6 +181,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(exc.issues)
     except RoverError as exc:
         return _fail(str(exc))
+    except ModuleNotFoundError as exc:  # an optional package the config asks for
+        package = (exc.name or "").split(".")[0]
+        if package in ("filterpy", "scipy"):
+            return _fail(f"the Python package {package!r} is not installed; it is needed only "
+                         "for filter.engine: filterpy or filter.kind: thesis (pip install "
+                         "filterpy==2.0.0 scipy), or use the default filter")
+        raise
     except BrokenPipeError:  # stdout closed by a reader (| head): not our error to report
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at exit
         return 141  # as a shell reports a SIGPIPE'd command
@@ -281,7 +301,7 @@ def _run_log_errors(path: str | Path | None, cfg: Any, args: argparse.Namespace
 # -- hardware -----------------------------------------------------------------------------
 def _hardware(args: argparse.Namespace) -> int:
     from rover_tui.link.hostlink_auth import new_boot_id
-    from rover_tui.link.transport import PolledLink
+    from rover_tui.link.transport import Backoff, PolledLink
     from rover_tui.rover.core import RoverCore
     from rover_tui.rover.motors import make_motors
     from rover_tui.rover.realtime import PortWatch, RealtimeLoop
@@ -291,21 +311,24 @@ def _hardware(args: argparse.Namespace) -> int:
     site = _site(args, cfg)
     key = _key(args, cfg, required=True)
     assert key is not None
+    _warn_about_key(args.key_file or cfg.link.key_file, key)
     boot = new_boot_id()
     log = None
     clock = time.monotonic
+    # The motors first: a set-up that fails (no PWM overlay, no permission) is a one-line
+    # error that leaves no run log behind (systemd would otherwise leave one per restart).
+    motors = make_motors(cfg.motors, cfg.safety.watchdog_s)
     now = clock()
     log_path = None if cfg.log.path is None else \
         str(cfg.log.path).replace("{boot}", f"{boot:016x}")
-    with _run_log_errors(log_path, cfg, args):
-        if log_path is not None:
-            log = RunLog(log_path)
-        core = RoverCore(cfg, site, key, boot_id=boot, start_s=now, log=log)
-        core.write_header(now, config=cfg.source, argv=sys.argv[1:])
     try:
-        motors = make_motors(cfg.motors, cfg.safety.watchdog_s)
-    except BaseException as exc:
-        core.close(clock(), f"start failed: {exc or type(exc).__name__}")  # the log's end
+        with _run_log_errors(log_path, cfg, args):
+            if log_path is not None:
+                log = RunLog(log_path)
+            core = RoverCore(cfg, site, key, boot_id=boot, start_s=now, log=log)
+            core.write_header(now, config=cfg.source, argv=sys.argv[1:])
+    except BaseException:
+        motors.close()
         raise
 
     def report(text: str) -> None:
@@ -314,11 +337,17 @@ def _hardware(args: argparse.Namespace) -> int:
     ports = {}
     for port, name, dev in (("rcm", "rcm", cfg.rcm), ("imu", "imu", cfg.imu),
                             ("host", "xbee", cfg.xbee)):  # people know the host as the xbee
-        watch = PortWatch(core, name, dev.url, clock, report, device=port != "host")
+        watch = PortWatch(core, name, dev.url, clock, report, device=port != "host",
+                          backoff=Backoff(max_s=PORT_RETRY_MAX_S))
         ports[port] = PolledLink(dev.url, watch.on_state, baudrate=dev.baud,
                                  backoff=watch.backoff, opener=watch.opener)
     loop = RealtimeLoop(core, ports, motors, control_hz=cfg.control_hz, clock=clock)
-    _on_signals(lambda _name: loop.stop())
+
+    def on_signal(name: str) -> None:
+        report(f"stopping ({name}): motors off, log closed")  # the journal says why
+        loop.stop(name)
+
+    _on_signals(on_signal)
     print(f"{PROG}: boot {boot:016x}; rcm {cfg.rcm.url}, imu {cfg.imu.url}, xbee "
           f"{cfg.xbee.url} ({cfg.xbee.mode}); log {log.path if log else 'off'}", flush=True)
     try:
@@ -326,6 +355,35 @@ def _hardware(args: argparse.Namespace) -> int:
     finally:
         for link in ports.values():
             link.close()
+    return 0
+
+
+def _warn_about_key(path: str | Path | None, key: bytes) -> None:
+    """The link key authenticates the operator: say so when it is the public development
+    key, or when every user of the rover can read it."""
+    from rover_tui.link.hostlink_auth import DEV_KEY_FILE, load_key_file
+
+    warning = ""
+    with contextlib.suppress(RoverError):
+        if key == load_key_file(DEV_KEY_FILE):
+            warning = ("the link key is the public development key: anyone can command "
+                       "this rover; make one with `openssl rand -hex 32` (deploy/README.md)")
+    if not warning and path is not None:
+        with contextlib.suppress(OSError):
+            mode = os.stat(path).st_mode
+            if mode & 0o004:
+                warning = (f"link key file {path} is readable by every user "
+                           f"(mode {mode & 0o777:o}); chmod 0640 it")
+    if warning:
+        print(f"{PROG}: warning: {warning}", file=sys.stderr, flush=True)
+
+
+def _motors_off(args: argparse.Namespace) -> int:
+    from rover_tui.rover.motors import motors_off
+
+    cfg = _rover_config(args)
+    for line in motors_off(cfg.motors):
+        print(f"{PROG}: {line}", flush=True)
     return 0
 
 
@@ -356,7 +414,9 @@ def _sim(args: argparse.Namespace) -> int:
         from rover_tui.sim.config import start_outside_message
 
         return _fail(f"--start: {start_outside_message(args.start.x_m, args.start.y_m, site)}")
-    key = _key(args, cfg, required=True, default=DEV_KEY if DEV_KEY.exists() else None)
+    from rover_tui.link.hostlink_auth import DEV_KEY_FILE
+
+    key = _key(args, cfg, required=True, default=DEV_KEY_FILE)
     assert key is not None
     speed = 1.0 if args.speed is None else args.speed
     if math.isinf(speed):

@@ -165,6 +165,8 @@ class RoverCore:
             self.rcm.start(now_s)
         elif port == "imu":
             self.imu.start(now_s)
+        if port in self.nav.devices_lost:
+            self.nav.on_device(now_s, port, False)
         self._after_input(now_s)
 
     def port_lost(self, port: str, now_s: float, detail: str) -> None:
@@ -172,6 +174,12 @@ class RoverCore:
             self.rcm.port_lost(now_s, detail)
         elif port == "imu":
             self.imu.port_lost(now_s, detail)
+        if port in ("rcm", "imu") and port not in self.nav.devices_lost:
+            # The navigation core hears it now: a leg that needs the device stops at its
+            # next tick, not after the sensor's timeout (1.5 s of dead reckoning for ranges).
+            why = detail.rpartition("; retry")[0] or detail
+            what = "position" if port == "rcm" else "IMU yaw"
+            self.nav.on_device(now_s, port, True, f"no {what}: {port.upper()} port lost ({why})")
         self._after_input(now_s)
 
     def port_state(self, port: str, state: LinkState, detail: str, now_s: float) -> None:
@@ -482,6 +490,10 @@ class RoverCore:
             return
         self.nav.estop_now(now_s)
         self.closed = True
+        # The operator hears it from the rover, not from a link timeout seconds later (the
+        # loops write what is queued after closing).
+        self._event(now_s, LogLevel.WARNING, "RUNNER.STOP", f"runner stopping: {reason}")
+        self._collect(now_s)
         if self.log is not None:
             self.log.record("end", now_s, reason=reason)
             self.log.close()

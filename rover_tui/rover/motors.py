@@ -304,6 +304,35 @@ class SysfsMotors:
                 ch.close()
 
 
+def motors_off(cfg: MotorsConfig) -> list[str]:
+    """Every configured channel that is exported: duty 0, then disabled. For after the
+    runner died without closing its driver (SIGKILL, out of memory, a crash): its watchdog
+    was a thread of the dead process, and a PWM channel keeps its last duty by itself
+    (``deploy/rover-runner.service`` runs this as ``ExecStopPost``). Channels not exported
+    drive nothing and are left alone. Returns one line per channel; raises ``DeviceError``
+    naming the first channel it could not turn off (after trying the others)."""
+    if cfg.driver == "none":
+        return ["motors.driver is none: nothing to turn off"]
+    root = Path(cfg.sysfs_root)
+    done: list[str] = []
+    failed: list[str] = []
+    for c in cfg.channels:
+        ch = _Channel(c, root, truncate=root.resolve() != Path("/"))
+        if not ch.pwm.is_dir():
+            done.append(f"{c.name}: {ch.pwm} not exported (off)")
+            continue
+        try:
+            ch.write(ch.pwm / "duty_cycle", "0\n")
+            ch.write(ch.pwm / "enable", "0\n")
+        except DeviceError as exc:
+            failed.append(str(exc))
+            continue
+        done.append(f"{c.name}: {ch.pwm} duty 0, disabled")
+    if failed:
+        raise DeviceError("; ".join(failed))
+    return done
+
+
 def make_motors(cfg: MotorsConfig, watchdog_s: float) -> MotorDriver:
     """The hardware driver a config names."""
     if cfg.driver == "none":

@@ -165,6 +165,7 @@ class Navigator:
         self.latest: dict[int, tuple[float, float, float]] = {}  # accepted: (t, r, sigma)
         self.last_position_t_s: float | None = None
         self.last_imu_t_s: float | None = None
+        self.devices_lost: dict[str, str] = {}  # "rcm"/"imu" whose port is gone: why
         self.last_yaw_rad: float | None = None
         self.estimate: Estimate | None = None
         self.wheels: WheelCommand = STOP
@@ -183,6 +184,17 @@ class Navigator:
         self.executor.on_imu(t_s, yaw_rad)  # every sample: the yaw filter runs at the IMU rate
         if self.ekf is not None:
             self.ekf.add_imu_yaw(t_s, yaw_rad)
+
+    def on_device(self, t_s: float, device: str, lost: bool, why: str = "") -> None:
+        """A device's port was lost (``why``: for the fault a leg that needs it gets at its
+        next tick) or is open again (its data then makes it fresh as before). ``device``:
+        "rcm" or "imu"."""
+        if self.log is not None:
+            self.log.record("dev", t_s, dev=device, lost=lost, why=why)
+        if lost:
+            self.devices_lost[device] = why or f"{device.upper()} lost"
+        else:
+            self.devices_lost.pop(device, None)
 
     def on_range(self, t_s: float, t_read_s: float, reading: RangeReading) -> RangeResult:
         a = assess(reading, self.policy)
@@ -314,8 +326,11 @@ class Navigator:
                 est = self.ekf.estimate(t_s)
         elif self.thesis is not None and self.thesis.tracker.fixes:
             est = self.thesis.estimate(t_s)
-        out = self.executor.update(t_s, est, None,
-                                   SensorHealth(self.last_position_t_s, self.last_imu_t_s))
+        lost = self.devices_lost
+        health = SensorHealth(self.last_position_t_s, self.last_imu_t_s,
+                              lost.get("rcm", ""), lost.get("imu", "")) if lost else \
+            SensorHealth(self.last_position_t_s, self.last_imu_t_s)
+        out = self.executor.update(t_s, est, None, health)
         if self.ekf is not None:
             self.ekf.set_wheels(t_s, out.command)
         self.estimate = est

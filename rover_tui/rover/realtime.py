@@ -59,12 +59,20 @@ class _FastPort:
     """Direct descriptor I/O for one port, falling back to the port's own methods.
 
     The descriptor is looked up again whenever the port may have changed (a PolledLink
-    re-opened after a loss counts ``opens``), and used only while it is non-blocking."""
+    re-opened after a loss counts ``opens``), and used only while it is non-blocking.
 
-    __slots__ = ("_fd", "_key", "port")
+    ``lossy`` (the host link): bytes the descriptor does not take now are dropped and
+    counted in ``dropped``, never handed to the port's blocking write: a radio that stops
+    taking bytes (flow control, a full buffer) must not stall the control loop for the
+    port's write timeout at every tick. The link protocol's framing and sequence numbers
+    make a dropped frame a lost frame on the host's side, not a corrupt one."""
 
-    def __init__(self, port: Any) -> None:
+    __slots__ = ("_fd", "_key", "dropped", "lossy", "port")
+
+    def __init__(self, port: Any, *, lossy: bool = False) -> None:
         self.port = port
+        self.lossy = lossy
+        self.dropped = 0
         self._key: object = None
         self._fd: int | None = None
 
@@ -116,6 +124,9 @@ class _FastPort:
                 return
             if n > 0:
                 data = data[n:]
+            if self.lossy and n >= 0:
+                self.dropped += len(data)
+                return
         self.port.write(data)  # the rest, with the port's write timeout and loss handling
 
 
@@ -187,7 +198,9 @@ class RealtimeLoop:
                  sleep_fn: Callable[[float], None] = time.sleep) -> None:
         self.core = core
         self.ports = dict(ports)
-        self._io = {name: _FastPort(port) for name, port in self.ports.items()}
+        self._io = {name: _FastPort(port, lossy=name == "host")
+                    for name, port in self.ports.items()}
+        self._dropping = 0  # host bytes dropped in the current episode (0: none)
         self.motors = motors
         self.period_s = 1.0 / control_hz
         self.clock = clock
@@ -199,16 +212,37 @@ class RealtimeLoop:
         self.wakeups = 0
         self.late_ticks = 0
         self._stop = False
+        self.stop_reason = ""
         self._tripped = False
 
-    def stop(self) -> None:
+    def stop(self, reason: str = "stop requested") -> None:
+        """End ``run`` within a tick; ``reason`` (e.g. the signal's name) goes to the log's
+        end record and to the host."""
+        self.stop_reason = reason
         self._stop = True
 
     def _write(self) -> None:
         for name, data in self.core.take_writes():
             io = self._io.get(name)
             if io is not None:
+                before = io.dropped
                 io.write(data)
+                if io.lossy:
+                    self._host_flow(io.dropped - before)
+
+    def _host_flow(self, dropped: int) -> None:
+        """Tell the log once when the host link starts dropping output, and when it flows
+        again (with how much was lost), not at every frame."""
+        if dropped and not self._dropping:
+            self.core.port_note("xbee", self.clock(), "xbee: the radio is not taking bytes "
+                                "(flow control or a full buffer): dropping host frames",
+                                error=True)
+        if dropped:
+            self._dropping += dropped
+        elif self._dropping:
+            self.core.port_note("xbee", self.clock(), f"xbee: taking bytes again; "
+                                f"{self._dropping} bytes of host frames dropped", error=False)
+            self._dropping = 0
 
     def _read(self, name: str) -> bool:
         io = self._io.get(name)
@@ -221,6 +255,9 @@ class RealtimeLoop:
         return False
 
     def _apply_wheels(self, now_s: float) -> None:
+        if self.motors.tripped and not self._tripped:  # the driver's own watchdog thread
+            self._tripped = True  # cut them while this loop stalled: say so before the
+            self.core.motor_watchdog_tripped(now_s)  # update that turns them on again
         self.motors.set(self.core.wheels, now_s)
         if self._tripped:
             self._tripped = False
@@ -325,7 +362,7 @@ class RealtimeLoop:
                     self._apply_wheels(self.clock())  # e-stop read from the host: now
         finally:
             now = self.clock()
-            core.close(now, "stopped")
+            core.close(now, f"stopped ({self.stop_reason})" if self.stop_reason else "stopped")
             self.motors.set(core.wheels, now)
             self.motors.close()
             self._write()

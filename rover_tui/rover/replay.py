@@ -162,6 +162,13 @@ def _optional_integer(rec: dict[str, Any], name: str) -> int | None:
     return v
 
 
+def _flag(rec: dict[str, Any], name: str) -> bool:
+    v = rec.get(name, _MISSING)
+    if type(v) is not bool:
+        raise _wrong(name, "true or false", v)
+    return v
+
+
 def _text(rec: dict[str, Any], name: str, default: str | None = None) -> str:
     v = rec.get(name, _MISSING if default is None else default)
     if type(v) is not str:
@@ -341,6 +348,9 @@ def _replay_run(log: LogRead, path: str, span: range) -> ReplayReport:
             elif k == "plan":
                 nav.on_plan(_number(rec, "t"), _integer(rec, "id"), _plan_data(rec))
                 rep.plans += 1
+            elif k == "dev":
+                nav.on_device(_number(rec, "t"), _text(rec, "dev"), _flag(rec, "lost"),
+                              _text(rec, "why", ""))
             elif k == "op":
                 nav.on_command(_number(rec, "t"), _command(rec),
                                _optional_integer(rec, "plan"),
@@ -386,6 +396,12 @@ def _replay_run(log: LogRead, path: str, span: range) -> ReplayReport:
     if rep.truth_ticks:
         rep.logged_truth_rmse_m = math.sqrt(sq_logged / rep.truth_ticks)
         rep.replay_truth_rmse_m = math.sqrt(sq_replay / rep.truth_ticks)
+    last = records[span.stop - 1] if span else None
+    if last is not None and last["k"] != "end":
+        last_t = last.get("t")
+        when = f", t = {last_t:.3f} s" if isinstance(last_t, (int, float)) else ""
+        rep.notes.append(f"the run has no end record: the runner was killed or crashed "
+                         f"(its last record is line {span.stop}{when})")
     for kind, lines in unknown.items():
         shown = ", ".join(map(str, lines[:_LINES_LISTED]))
         rest = ", ..." if len(lines) > _LINES_LISTED else ""

@@ -240,7 +240,7 @@ def test_ports_that_cannot_be_opened_are_reported_once_each(tmp_path: Path) -> N
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert _read_line(proc.stdout).startswith("rover-runner: boot ")
-        time.sleep(2.5)  # the backoff retries 0.1, 0.2, 0.4, 0.8, 1.6 s later: said once
+        time.sleep(2.5)  # the backoff retries 0.1, 0.2, 0.4, 0.8, 1, 1 s later: said once
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:
@@ -249,29 +249,32 @@ def test_ports_that_cannot_be_opened_are_reported_once_each(tmp_path: Path) -> N
             proc.wait(10)
     assert proc.returncode == 0 and "Traceback" not in err, err
     lines = err.splitlines(keepends=True)
+    assert lines[0].startswith("rover-runner: warning: the link key is the public "
+                               "development key")
+    assert lines[-1] == "rover-runner: stopping (SIGINT): motors off, log closed\n"
+    lines = lines[1:-1]
     assert sorted(lines) == [
         f"rover-runner: {name} {tmp_path}/{tty}: cannot open (No such file or directory); "
-        "retrying, backing off to every 5 s\n"
+        "retrying, backing off to every 1 s\n"
         for name, tty in (("imu", "ttyO4"), ("rcm", "ttyO1"), ("xbee", "ttyO5"))]
     log = read_log(tmp_path / "run.jsonl")
     events = [(r["code"], r["text"]) for r in log.of_kind("ev")]
+    assert events.pop() == ("RUNNER.STOP", "runner stopping: stopped (SIGINT)")
     assert sorted(code for code, _ in events) == ["IMU.PORT", "RCM.PORT", "XBEE.PORT"]
     assert sorted(f"rover-runner: {text}\n" for _, text in events) == sorted(lines)
-    assert [r["reason"] for r in log.of_kind("end")] == ["stopped"]
+    assert [r["reason"] for r in log.of_kind("end")] == ["stopped (SIGINT)"]
 
 
-def test_a_start_that_fails_at_the_motors_ends_the_log_with_why(
+def test_a_start_that_fails_at_the_motors_is_one_line_and_leaves_no_log(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     empty = tmp_path / "sysfs"
     empty.mkdir()
     cfg = hardware_config(tmp_path, **{"driver: none": f"driver: sysfs, sysfs_root: {empty}"})
     assert main(["--config", str(cfg)]) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("rover-runner: error: motor1: cannot write") and err.count("\n") == 1
-    log = read_log(tmp_path / "run.jsonl")
-    assert [r["k"] for r in log.records][:1] == ["hdr"]
-    (end,) = log.of_kind("end")
-    assert end["reason"].startswith("start failed: motor1: cannot write")
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("rover-runner: warning: the link key is the public")
+    assert err[1].startswith("rover-runner: error: motor1: cannot write") and len(err) == 2
+    assert not (tmp_path / "run.jsonl").exists()  # systemd restarts: no file per attempt
 
 
 def test_a_reader_that_closes_stdout_early_is_no_error(tmp_path: Path) -> None:
@@ -285,3 +288,60 @@ def test_a_reader_that_closes_stdout_early_is_no_error(tmp_path: Path) -> None:
                            cwd=ROOT, stdout=out, stderr=subprocess.PIPE, text=True,
                            timeout=60, check=False)
     assert (p.returncode, p.stderr) == (141, "")
+
+
+def test_motors_off_from_the_config_and_its_mode_errors(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rover_tui.sim.sysfs import make_fake_sysfs
+
+    root = make_fake_sysfs(tmp_path / "sysfs")
+    enables = sorted(root.glob("sys/class/pwm/pwmchip*/pwm*/enable"))
+    for path in enables:  # as a SIGKILLed runner leaves them
+        path.write_text("1\n")
+    cfg = hardware_config(tmp_path, **{"driver: none": f"driver: sysfs, sysfs_root: {root}"})
+    assert main(["--config", str(cfg), "--motors-off"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 4 and all(ln.endswith("duty 0, disabled") for ln in out)
+    assert [p.read_text() for p in enables] == ["0\n"] * 4
+    with pytest.raises(SystemExit):
+        main(["--motors-off"])
+    assert "--motors-off needs --config FILE" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--config", str(cfg), "--motors-off", "--sim"])
+    assert "takes no other options; got --sim" in capsys.readouterr().err
+
+
+def test_a_key_every_user_can_read_is_warned_about(tmp_path: Path) -> None:
+    key = tmp_path / "link.key"
+    key.write_text("ab" * 32 + "\n")
+    key.chmod(0o644)
+    cfg = hardware_config(tmp_path, **{str(ROOT / "configs/dev-link.key"): str(key)})
+    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--config", str(cfg)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert _read_line(proc.stdout).startswith("rover-runner: boot ")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+    assert err.splitlines()[0] == (f"rover-runner: warning: link key file {key} is readable "
+                                   "by every user (mode 644); chmod 0640 it")
+    assert "development key" not in err
+
+
+def test_a_filter_whose_package_is_not_installed_is_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in [m for m in sys.modules if m.split(".")[0] in ("filterpy", "scipy")
+                 or m == "rover_tui.nav.kf_thesis"]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "filterpy", None)  # import filterpy: ModuleNotFoundError
+    cfg = tmp_path / "thesis.yaml"
+    cfg.write_text("filter: {kind: thesis}\n")
+    assert main(["--sim", "--config", str(cfg), "--mission",
+                 str(MISSIONS / "straight-3m.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rover-runner: error: the Python package 'filterpy' is not "
+                          "installed") and err.count("\n") == 1

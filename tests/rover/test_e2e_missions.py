@@ -14,6 +14,7 @@ import pytest
 from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.nav.types import RunState
 from rover_tui.rover.config import FilterConfig, RangingConfig, RoverConfig
+from rover_tui.rover.simrun import SimRun
 from rover_tui.sim.config import Fault, NlosEpisode, SimConfig, load_sim_config
 from tests.rover.helpers import MISSIONS, ROOT, run_mission
 
@@ -53,7 +54,24 @@ def test_the_unplug_sim_config_faults_safely() -> None:
     sim = load_sim_config(SIM_CONFIGS / "unplug-imu.yaml", DEFAULT_SITE)
     run, s = run_mission("square-1m", sim=sim)
     assert s["status"] == "fault" and "IMU" in s["fault"], s
-    assert 30.0 < s["sim_time_s"] < 31.0 and run.rig.motors.last_command.is_stop
+    assert 30.0 <= s["sim_time_s"] < 30.5 and run.rig.motors.last_command.is_stop
+
+
+@pytest.mark.parametrize("device, fault", [
+    ("rcm", "no position: RCM port lost"), ("imu", "no IMU yaw: IMU port lost")])
+def test_a_lost_device_port_stops_the_rover_within_a_control_cycle(device: str,
+                                                                   fault: str) -> None:
+    """Not after the sensor's timeout: the RCM's 1.5 s of dead reckoning, the IMU's 0.25 s."""
+    sim = SimConfig(faults=(Fault(device, unplug_at_s=12.0),))  # mid first leg
+    stopped: list[float] = []
+
+    def on_tick(run: SimRun, t: float) -> None:
+        if t >= 12.0 and not stopped and run.rig.motors.last_command.is_stop:
+            stopped.append(t)
+
+    _run, s = run_mission("straight-3m", sim=sim, on_tick=on_tick)
+    assert s["status"] == "fault" and fault in s["fault"], s
+    assert stopped and stopped[0] - 12.0 <= 0.1 + 1e-9, stopped
 
 
 @pytest.mark.parametrize("sim", [

@@ -53,6 +53,21 @@ def test_replay_reproduces_the_logged_estimates_exactly(square_log: Path) -> Non
     assert rep.replay_truth_rmse_m == pytest.approx(rep.logged_truth_rmse_m, abs=1e-5)  # rounding
 
 
+def test_a_lost_device_is_an_input_the_replay_feeds(tmp_path: Path) -> None:
+    from rover_tui.link.transport import LinkState
+    from rover_tui.sim.config import Fault, SimConfig
+
+    path = tmp_path / "unplug.jsonl"
+    sim = SimConfig(faults=(Fault("rcm", unplug_at_s=12.0),))
+    run, s = run_mission("straight-3m", sim=sim, log_path=path)
+    assert s["status"] == "fault"
+    assert [(r["dev"], r["lost"]) for r in read_log(path).of_kind("dev")] == [("rcm", True)]
+    rep = replay(path)
+    assert rep.exact and rep.final_state == "FAULT", rep.as_dict()
+    run.core.port_state("rcm", LinkState.OPEN, "", 13.0)  # back: its data counts again
+    assert run.core.nav.devices_lost == {}
+
+
 def test_replay_notices_a_changed_navigation_core(square_log: Path, tmp_path: Path) -> None:
     lines = square_log.read_text().splitlines()
     hdr = json.loads(lines[0])
@@ -118,7 +133,10 @@ def test_killing_the_runner_mid_run_leaves_a_replayable_prefix(tmp_path: Path) -
     log.write_bytes(bytes(got))
     rep = replay(log)
     assert rep.exact and rep.ticks > 100
-    assert read_log(log).records[-1]["k"] != "end"  # it really died mid-run
+    records = read_log(log).records
+    assert records[-1]["k"] != "end"  # it really died mid-run
+    assert rep.notes == [(f"the run has no end record: the runner was killed or crashed (its "
+                          f"last record is line {len(records)}, t = {records[-1]['t']:.3f} s)")]
 
 
 def test_the_header_names_the_filter_engine_and_older_logs_replay_with_filterpy(

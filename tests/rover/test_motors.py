@@ -12,7 +12,7 @@ from rover_tui.errors import DeviceError
 from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.nav.types import STOP, Pose2D, WheelCommand
 from rover_tui.rover.config import DEFAULT_MOTOR_CHANNELS, MotorsConfig, RoverConfig
-from rover_tui.rover.motors import NullMotors, SimDriver, SysfsMotors, motor_pcts
+from rover_tui.rover.motors import NullMotors, SimDriver, SysfsMotors, motor_pcts, motors_off
 from rover_tui.sim.clock import VirtualClock
 from rover_tui.sim.config import SimConfig
 from rover_tui.sim.sysfs import DEFAULT_CHANNELS, make_fake_sysfs, read_motor_pct
@@ -144,3 +144,35 @@ def test_a_stalled_control_loop_trips_the_simulated_watchdog() -> None:
     assert run.loop.watchdog_trips > 5
     assert run.client is not None
     assert "MOTOR.WDOG" in {e.log.code for e in run.client.events}
+
+
+def test_motors_off_stops_channels_a_dead_runner_left_driving(tmp_path: Path) -> None:
+    """What ExecStopPost runs after a SIGKILL: the driver object is gone, the PWM is not."""
+    m = driver(tmp_path, FakeClock())
+    m.set(WheelCommand(70.0, 50.0))  # then the process dies: no close()
+    assert [read(tmp_path, i, "enable") for i in range(4)] == ["1"] * 4
+    cfg = MotorsConfig(sysfs_root=tmp_path, period_ns=50_000)
+    lines = motors_off(cfg)
+    assert [read(tmp_path, i, "duty_cycle") for i in range(4)] == ["0"] * 4
+    assert [read(tmp_path, i, "enable") for i in range(4)] == ["0"] * 4
+    assert len(lines) == 4 and lines[0].startswith("motor1: ") and "disabled" in lines[0]
+    # A channel that was never exported drives nothing: reported, not an error.
+    other = tmp_path / "other"
+    other.mkdir()
+    lines = motors_off(dataclasses.replace(cfg, sysfs_root=other))
+    assert all("not exported" in ln for ln in lines)
+    assert motors_off(dataclasses.replace(cfg, driver="none")) == [
+        "motors.driver is none: nothing to turn off"]
+
+
+def test_motors_off_names_a_channel_it_cannot_write(tmp_path: Path) -> None:
+    m = driver(tmp_path, FakeClock())
+    m.set(WheelCommand(70.0, 50.0))
+    ch = DEFAULT_MOTOR_CHANNELS[2]
+    enable = tmp_path / f"sys/class/pwm/pwmchip{ch.pwm_chip}/pwm{ch.pwm_index}/enable"
+    enable.unlink()
+    enable.mkdir()  # cannot be written
+    with pytest.raises(DeviceError, match=f"{ch.name}: cannot write '0' to {enable}"):
+        motors_off(MotorsConfig(sysfs_root=tmp_path, period_ns=50_000))
+    # ... after turning the others off
+    assert [read(tmp_path, i, "enable") for i in (0, 1, 3)] == ["0"] * 3

@@ -7,6 +7,7 @@ as it would ``loop://``). So the very loop that runs on the BeagleBone flies a m
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import os
@@ -108,6 +109,25 @@ def test_an_estop_takes_effect_within_one_control_cycle() -> None:
     assert core.nav.state is RunState.ESTOPPED
 
 
+def test_a_trip_by_the_drivers_own_watchdog_thread_is_reported() -> None:
+    """A stalled loop: the driver's thread cut the motors; the loop's next update turns them
+    on again, and must say first that they were cut (MOTOR.WDOG, then MOTOR.OK)."""
+    loop, _client, rig, core = build("straight-3m")
+    said: list[str] = []
+    core.motor_watchdog_tripped = lambda now: said.append("tripped")  # type: ignore[method-assign]
+    core.motor_watchdog_cleared = lambda now: said.append("cleared")  # type: ignore[method-assign]
+    state: dict[str, float] = {}
+
+    def until() -> bool:
+        if "cut" not in state and core.nav.state is RunState.RUNNING and rig.now_s > 5.0:
+            assert loop.motors.check_watchdog(rig.now_s + 1.0)  # as the thread would see it
+            state["cut"] = rig.now_s
+        return "cut" in state and rig.now_s > state["cut"] + 0.5
+
+    loop.run(until=until)
+    assert said == ["tripped", "cleared"]
+
+
 def test_an_unplugged_device_is_reopened_without_busy_polling() -> None:
     sim = SimConfig(seed=8, faults=(Fault("rcm", unplug_at_s=3.0, replug_at_s=6.0),))
     loop, client, rig, core = build("straight-3m", sim)
@@ -190,6 +210,29 @@ def test_fast_port_io_goes_to_the_descriptor_and_falls_back_on_trouble() -> None
     assert _FastPort(q).read() == b"" and q.slow_reads == 1
     for fd in (blocking_r, blocking_w, q.w):
         os.close(fd)
+
+
+def test_a_host_port_that_takes_no_bytes_drops_them_instead_of_blocking() -> None:
+    p = PipePort()
+    p.r, p.w = p.w, p.r  # fileno() is now the write end
+    os.set_blocking(p.r, False)
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            os.write(p.r, b"x" * 65536)  # the "radio" took nothing: full
+    io = _FastPort(p, lossy=True)
+    io.write(b"frame" * 20)
+    assert io.dropped == 100 and p.slow_writes == []  # not handed to the blocking write
+    assert len(os.read(p.w, 70000)) > 0  # the radio drains some
+    io.write(b"abc")
+    assert io.dropped == 100
+    strict = _FastPort(p)  # a device port keeps the port's own write (and its timeout)
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            os.write(p.r, b"x" * 65536)
+    strict.write(b"req")
+    assert p.slow_writes == [b"req"] and strict.dropped == 0
+    os.close(p.r)
+    os.close(p.w)
 
 
 def test_a_stream_set_faster_than_the_control_rate_gets_its_own_ticks() -> None:

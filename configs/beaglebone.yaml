@@ -1,5 +1,6 @@
 # Rover config for the BeagleBone Black (thesis chapter 5): rover-runner --config FILE.
-# Relative paths are relative to this file. Every key is optional except devices.*.url.
+# Relative paths are relative to this file. Every key is optional except devices.*.url
+# and the link key (link.key_file, or --key-file FILE on the command line).
 rover_id: 3                          # u16, announced in heartbeats
 site: /etc/rover-runner/site.yaml    # anchors (mm), the rover's radio id, the boundary
 control_hz: 10                       # executor / motor update rate while cruising; near a
@@ -47,6 +48,7 @@ filter:
   # verdicts; tests/nav/test_ekf.py): float - plain Python floats, 8.8 us median per update
   # (bench/tracking.py); filterpy - filterpy's ExtendedKalmanFilter on numpy arrays, several
   # times slower, and ~1 s more start-up (filterpy imports scipy; more on a Cortex-A8).
+  # engine: filterpy and kind: thesis need scipy and filterpy installed (deploy/README.md 3).
   engine: float
 
 control: {}                # nav.control.ControlParams overrides, e.g. {left_base_pct: 70}
@@ -54,7 +56,8 @@ executor: {}               # nav.executor.ExecutorParams overrides
 
 safety:
   watchdog_s: 0.2          # no motor update for this long: motors off (thread); two
-                           # ticks of the 10 Hz loop
+                           # ticks of the 10 Hz loop. Not a whole-process stall or death:
+                           # deploy/README.md 5 (ExecStopPost --motors-off)
   on_link_lost: continue   # continue | pause (PAUSE a running mission when the link drops)
 
 motors:
@@ -69,3 +72,4 @@ motors:
 
 log:
   path: /var/lib/rover-runner/run-{boot}.jsonl   # {boot}: the boot id; null: no log
+  # ~37 MB per hour: prune them (deploy/rover-runner-tmpfiles.conf, deploy/README.md 6)

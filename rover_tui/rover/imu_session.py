@@ -126,6 +126,7 @@ class ImuSession:
         self._deadline_s = 0.0
         self._tries = 0
         self._measuring_since_s = 0.0
+        self._last_read_s = 0.0  # when a sample was last read (its time is when it was sent)
         self._last_failure = ""
         self._last_pc: int | None = None
         self._frame_s: float | None = None
@@ -191,13 +192,15 @@ class ImuSession:
                 self._send(self._step, self._step_msg, now_s, first=False)
         elif self.state is ImuState.FAILED and now_s >= self._deadline_s:
             self.start(now_s)
-        elif self.state is ImuState.MEASURING:
-            last = self.last_sample_t_s if self.last_sample_t_s is not None else 0.0
-            if now_s - max(last, self._measuring_since_s) > self.silence_restart_s:
-                self.events.append(DeviceEvent(now_s, "imu", "SILENT",
-                                               f"no IMU sample for {self.silence_restart_s:g} s;"
-                                               " configuring again", error=True))
-                self.start(now_s)
+        # Silent: no sample read for a while. Not "no recent sample": after the runner
+        # stalled, the samples waiting are old but the MTi is talking; configuring it again
+        # would cost a second without yaw.
+        elif (self.state is ImuState.MEASURING and now_s - max(
+                self._last_read_s, self._measuring_since_s) > self.silence_restart_s):
+            self.events.append(DeviceEvent(now_s, "imu", "SILENT",
+                                           f"no IMU sample for {self.silence_restart_s:g} s;"
+                                           " configuring again", error=True))
+            self.start(now_s)
 
     # -- bring-up ----------------------------------------------------------------------------
     def _send(self, step: str, msg: XbusMessage, now_s: float, first: bool) -> None:
@@ -283,6 +286,7 @@ class ImuSession:
             return None
         yaw = math.radians(euler_deg[2])
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))
+        self._last_read_s = t_read
         self.stats.samples += 1
         self.last_sample_t_s = t
         self.last_yaw_rad = yaw

@@ -91,9 +91,16 @@ class _FastPort:
 
     def read(self) -> bytes:
         fd = self.fd()
-        if fd is None:
+        if fd is None:  # all there is, as below: a chunk at a time
+            size = getattr(self.port, "chunk_size", READ_CHUNK)
             data: bytes = self.port.read_available()
-            return data
+            if len(data) < size:
+                return data
+            parts = [data]
+            while len(data) == size:
+                data = self.port.read_available()
+                parts.append(data)
+            return b"".join(parts)
         chunks: list[bytes] = []
         while True:
             try:
@@ -355,6 +362,10 @@ class RealtimeLoop:
                 if got:
                     self._write()
                 if deadline is not None and self.clock() >= deadline:
+                    # What the devices sent meanwhile first: after a stall a silence timeout
+                    # must not fire (and re-configure the MTi) on bytes already waiting.
+                    self._read("rcm")
+                    self._read("imu")
                     core.tick_devices(self.clock())
                     self._write()
                 before = core.wheels

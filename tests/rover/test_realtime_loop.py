@@ -128,6 +128,32 @@ def test_a_trip_by_the_drivers_own_watchdog_thread_is_reported() -> None:
     assert said == ["tripped", "cleared"]
 
 
+def test_after_a_stall_bytes_already_waiting_are_read_before_a_silence_timeout() -> None:
+    """A 2 s stall (SIGSTOP, a swap storm): the MTi kept sending. Its silence timeout must
+    not fire on bytes the loop has not read yet (it re-configures the MTi: 1 s without yaw)."""
+    loop, _client, rig, core = build("straight-3m")
+    codes: list[str] = []
+    event = core._event
+
+    def spy(now: float, level: object, code: str, text: str) -> None:
+        codes.append(code)
+        event(now, level, code, text)  # type: ignore[arg-type]
+
+    core._event = spy  # type: ignore[method-assign]
+    stalled: list[float] = []
+
+    def sleep(dt: float) -> None:
+        if rig.now_s > 5.0 and not stalled:
+            stalled.append(rig.now_s)
+            dt += 2.0
+        rig.advance_to(rig.now_s + dt)
+
+    loop.sleep_fn = sleep
+    loop.run(until=lambda: rig.now_s > 9.0)
+    assert stalled and "IMU.READY" in codes
+    assert "IMU.SILENT" not in codes, codes
+
+
 def test_an_unplugged_device_is_reopened_without_busy_polling() -> None:
     sim = SimConfig(seed=8, faults=(Fault("rcm", unplug_at_s=3.0, replug_at_s=6.0),))
     loop, client, rig, core = build("straight-3m", sim)

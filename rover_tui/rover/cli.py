@@ -306,6 +306,7 @@ def _hardware(args: argparse.Namespace) -> int:
     from rover_tui.rover.motors import make_motors
     from rover_tui.rover.realtime import PortWatch, RealtimeLoop
     from rover_tui.rover.runlog import RunLog
+    from rover_tui.rover.sdnotify import SdNotify
 
     cfg = _rover_config(args)
     site = _site(args, cfg)
@@ -341,20 +342,25 @@ def _hardware(args: argparse.Namespace) -> int:
                           backoff=Backoff(max_s=PORT_RETRY_MAX_S))
         ports[port] = PolledLink(dev.url, watch.on_state, baudrate=dev.baud,
                                  backoff=watch.backoff, opener=watch.opener)
-    loop = RealtimeLoop(core, ports, motors, control_hz=cfg.control_hz, clock=clock)
+    systemd = SdNotify()  # Type=notify and WatchdogSec in deploy/rover-runner.service
+    loop = RealtimeLoop(core, ports, motors, control_hz=cfg.control_hz, clock=clock,
+                        on_tick=systemd.alive)
 
     def on_signal(name: str) -> None:
         report(f"stopping ({name}): motors off, log closed")  # the journal says why
+        systemd.send("STOPPING=1")
         loop.stop(name)
 
     _on_signals(on_signal)
     print(f"{PROG}: boot {boot:016x}; rcm {cfg.rcm.url}, imu {cfg.imu.url}, xbee "
           f"{cfg.xbee.url} ({cfg.xbee.mode}); log {log.path if log else 'off'}", flush=True)
+    systemd.send(f"READY=1\nSTATUS=boot {boot:016x}")
     try:
         loop.run()
     finally:
         for link in ports.values():
             link.close()
+        systemd.close()
     return 0
 
 

@@ -202,7 +202,8 @@ class RealtimeLoop:
                  control_hz: float = DEFAULT_CONTROL_HZ,
                  clock: Callable[[], float] = time.monotonic, poll_s: float = 0.005,
                  select_fn: Callable[..., Any] = select.select,
-                 sleep_fn: Callable[[float], None] = time.sleep) -> None:
+                 sleep_fn: Callable[[float], None] = time.sleep,
+                 on_tick: Callable[[float], None] | None = None) -> None:
         self.core = core
         self.ports = dict(ports)
         self._io = {name: _FastPort(port, lossy=name == "host")
@@ -214,6 +215,7 @@ class RealtimeLoop:
         self.poll_s = poll_s
         self.select_fn = select_fn  # injectable, so a test can drive the loop on a
         self.sleep_fn = sleep_fn  # virtual clock
+        self.on_tick = on_tick  # after every control tick (the systemd watchdog's keep-alive)
         self.on_reply = core.rcm.schedule == "reply"
         self.ticks = 0
         self.wakeups = 0
@@ -287,6 +289,8 @@ class RealtimeLoop:
         if self.motors.check_watchdog(now) and not self._tripped:
             self._tripped = True
             core.motor_watchdog_tripped(now)
+        if self.on_tick is not None:
+            self.on_tick(now)
 
     def run(self, until: Callable[[], bool] | None = None) -> None:
         """Run until ``stop()`` (or ``until()`` is true); always leaves the motors off."""

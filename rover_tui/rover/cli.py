@@ -2,6 +2,7 @@
 
     rover-runner --config FILE                       run on the rover's hardware
     rover-runner --config FILE --motors-off          every motor channel off, then exit
+    rover-runner --config FILE --check               is the rover ready to run? (no I/O)
     rover-runner --sim --mission FILE [--site FILE] [--sim-config FILE] [--seed N]
                  [--config FILE] [--log FILE] [--speed max|realtime|X]
     rover-runner --sim [--serve tcp|pty] [--host H] [--port N] [--key-file FILE]
@@ -99,6 +100,9 @@ def parser() -> argparse.ArgumentParser:
     mode.add_argument("--config", help="rover config YAML (hardware; optional with --sim)")
     mode.add_argument("--sim", action="store_true", help="run on the simulator")
     mode.add_argument("--replay", metavar="LOG", help="re-run the navigation core on a log")
+    mode.add_argument("--check", action="store_true",
+                      help="with --config: report every config, site, key, device, motor and "
+                           "log problem, then exit (0 ready, 1 hardware not ready, 2 config)")
     mode.add_argument("--motors-off", action="store_true",
                       help="with --config: duty 0 and disable every motor channel, then exit "
                            "(after a runner died without stopping them; the systemd unit's "
@@ -145,11 +149,13 @@ def _check_modes(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.replay:
         if extra := given(("config", "sim", "site", "key_file", "motors_off", *_SIM_ONLY)):
             p.error(f"--replay LOG takes no other options; got {extra}")
-    elif args.motors_off:
+    elif args.motors_off or args.check:
+        flag = "--motors-off" if args.motors_off else "--check"
         if not args.config:
-            p.error("--motors-off needs --config FILE (where the motor channels are)")
-        if extra := given(("sim", "site", "key_file", *_SIM_ONLY)):
-            p.error(f"--config FILE --motors-off takes no other options; got {extra}")
+            p.error(f"{flag} needs --config FILE")
+        if extra := given(("sim", "site", "key_file", *_SIM_ONLY,
+                           *(("check",) if args.motors_off else ()))):
+            p.error(f"--config FILE {flag} takes no other options; got {extra}")
     elif not args.sim:
         if extra := given(_SIM_ONLY):
             p.error(f"{extra}: only with --sim")
@@ -174,6 +180,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _sim(args)
         if args.motors_off:
             return _motors_off(args)
+        if args.check:
+            return _check(args)
         if args.config:
             return _hardware(args)
         return _fail("give --config FILE (hardware), --sim (simulation) or --replay LOG")
@@ -382,6 +390,37 @@ def _warn_about_key(path: str | Path | None, key: bytes) -> None:
                            f"(mode {mode & 0o777:o}); chmod 0640 it")
     if warning:
         print(f"{PROG}: warning: {warning}", file=sys.stderr, flush=True)
+
+
+def _check(args: argparse.Namespace) -> int:
+    """``--check``: what a start would stop at, all of it, and what it would find missing."""
+    from rover_tui.rover.preflight import hardware_problems
+
+    cfg = _rover_config(args)  # its own problems: all of them, exit 2
+    issues: list[Issue] = []
+    site = key = None
+    try:
+        site = _site(args, cfg)
+    except ConfigError as exc:
+        issues += exc.issues
+    try:
+        key = _key(args, cfg, required=True)
+    except ConfigError as exc:
+        issues += exc.issues
+    if issues:
+        return _fail(issues)
+    assert site is not None and key is not None
+    _warn_about_key(cfg.link.key_file, key)
+    log_path = None if cfg.log.path is None else str(cfg.log.path).replace("{boot}", "0" * 16)
+    problems = hardware_problems(cfg, log_path)
+    for line in problems:
+        print(f"{PROG}: not ready: {line}", file=sys.stderr)
+    if problems:
+        return 1
+    print(f"{PROG}: ready: {cfg.source}: site {site.name!r} ({len(site.anchors)} anchors); "
+          f"rcm {cfg.rcm.url}, imu {cfg.imu.url}, xbee {cfg.xbee.url}; motors "
+          f"{cfg.motors.driver}; log {cfg.log.path or 'off'}")
+    return 0
 
 
 def _motors_off(args: argparse.Namespace) -> int:

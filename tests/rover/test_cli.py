@@ -345,3 +345,50 @@ def test_a_filter_whose_package_is_not_installed_is_one_line(
     err = capsys.readouterr().err
     assert err.startswith("rover-runner: error: the Python package 'filterpy' is not "
                           "installed") and err.count("\n") == 1
+
+
+def test_check_reports_every_problem_without_starting(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = hardware_config(tmp_path, **{"sites/default.yaml": "sites/missing.yaml",
+                                       "configs/dev-link.key": "configs/missing.key"})
+    assert main(["--config", str(cfg), "--check"]) == 2  # both files, not the first only
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and "missing.yaml" in err[0] and "missing.key" in err[1]
+    # Devices not there, the log's folder not writable: exit 1, one line each.
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    cfg = hardware_config(tmp_path, **{f"{tmp_path}/run.jsonl": f"{locked}/sub/run.jsonl"})
+    locked.chmod(0o500)
+    try:
+        code = main(["--config", str(cfg), "--check"])
+    finally:
+        locked.chmod(0o700)
+    err = capsys.readouterr().err.splitlines()
+    assert code == 1
+    assert [ln.split(": ")[2] for ln in err if "not ready" in ln] == [
+        f"rcm {tmp_path}/ttyO1", f"imu {tmp_path}/ttyO4", f"xbee {tmp_path}/ttyO5"] + (
+        [f"log {locked}/sub/run.jsonl"] if os.getuid() != 0 else [])  # root writes anyway
+    assert not (tmp_path / "run.jsonl").exists() and not (locked / "sub").exists()
+
+
+def test_check_says_ready_when_devices_and_motors_are_there(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rover_tui.sim.sysfs import make_fake_sysfs
+
+    root = make_fake_sysfs(tmp_path / "sysfs")
+    cfg = hardware_config(tmp_path, **{
+        "driver: none": f"driver: sysfs, sysfs_root: {root}",
+        f"{tmp_path}/ttyO1": "/dev/null", f"{tmp_path}/ttyO4": "/dev/null",
+        f"{tmp_path}/ttyO5": "socket://127.0.0.1:9"})
+    assert main(["--config", str(cfg), "--check"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"rover-runner: ready: {cfg}: site ") and "motors sysfs" in out
+    for p in root.glob("sys/class/pwm/pwmchip*/pwm*"):  # unexported: exportable is enough
+        for f in p.iterdir():
+            f.unlink()
+        p.rmdir()
+    assert main(["--config", str(cfg), "--check"]) == 0
+    (root / "sys/class/pwm/pwmchip4").rename(root / "sys/class/pwm/pwmchip9")
+    assert main(["--config", str(cfg), "--check"]) == 1
+    err = capsys.readouterr().err
+    assert "motor1 PWM: " in err and "pwmchip4 does not exist (check the PWM overlay" in err

@@ -29,6 +29,7 @@ clock. The next ``set`` re-enables the motors (and clears ``tripped``): control 
 
 from __future__ import annotations
 
+import errno
 import os
 import threading
 import time
@@ -148,8 +149,10 @@ class _Channel:
             finally:
                 os.close(fd)
         except OSError as exc:
+            hint = " (is this user in the gpio/pwm group? deploy/README.md step 2)" \
+                if exc.errno in (errno.EACCES, errno.EPERM) else ""
             raise DeviceError(f"{self.cfg.name}: cannot write {text.strip()!r} to {path}: "
-                              f"{exc.strerror}") from None
+                              f"{exc.strerror}{hint}") from None
 
     def rewrite(self, fd: int, text: str) -> None:
         data = text.encode("ascii")

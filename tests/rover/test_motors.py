@@ -176,3 +176,22 @@ def test_motors_off_names_a_channel_it_cannot_write(tmp_path: Path) -> None:
         motors_off(MotorsConfig(sysfs_root=tmp_path, period_ns=50_000))
     # ... after turning the others off
     assert [read(tmp_path, i, "enable") for i in (0, 1, 3)] == ["0"] * 3
+
+
+def test_a_write_the_user_may_not_make_points_at_the_group(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import errno
+    import os as os_module
+
+    real_open = os_module.open
+
+    def denied(path: object, flags: int, *a: object) -> int:
+        if str(path).endswith("/export") or str(path).endswith("/enable"):
+            raise PermissionError(errno.EACCES, "Permission denied", str(path))
+        return real_open(path, flags, *a)  # type: ignore[arg-type]
+
+    make_fake_sysfs(tmp_path)
+    monkeypatch.setattr("rover_tui.rover.motors.os.open", denied)
+    with pytest.raises(DeviceError, match=r"Permission denied \(is this user in the gpio/pwm "
+                                          r"group\? deploy/README.md step 2\)"):
+        SysfsMotors(MotorsConfig(sysfs_root=tmp_path), 0.2, start_watchdog=False)

@@ -10,7 +10,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -234,20 +234,32 @@ def test_files_a_config_names_are_reported_with_its_line(tmp_path: Path) -> None
     assert p.stderr.rstrip().endswith(f"(named by {cfg}, line 6, field 'link.key_file')")
 
 
-def test_ports_that_cannot_be_opened_are_reported_once_each(tmp_path: Path) -> None:
-    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--config",
-                             str(hardware_config(tmp_path))], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def hardware_run(cfg: Path, signum: signal.Signals, *, after_boot_s: float = 0.0,
+                 env: dict[str, str] | None = None,
+                 at_boot: Callable[[], None] | None = None) -> tuple[int, str]:
+    """Start the hardware runner on ``cfg``; once it has printed its boot line (and
+    ``at_boot`` ran, ``after_boot_s`` passed) send ``signum``: its exit status and stderr."""
+    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--config", str(cfg)],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
     try:
         assert _read_line(proc.stdout).startswith("rover-runner: boot ")
-        time.sleep(2.5)  # the backoff retries 0.1, 0.2, 0.4, 0.8, 1, 1 s later: said once
-        proc.send_signal(signal.SIGINT)
+        if at_boot is not None:
+            at_boot()
+        time.sleep(after_boot_s)
+        proc.send_signal(signum)
         _, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
-    assert proc.returncode == 0 and "Traceback" not in err, err
+    return proc.returncode, err
+
+
+def test_ports_that_cannot_be_opened_are_reported_once_each(tmp_path: Path) -> None:
+    # the backoff retries 0.1, 0.2, 0.4, 0.8, 1, 1 s later: said once
+    code, err = hardware_run(hardware_config(tmp_path), signal.SIGINT, after_boot_s=2.5)
+    assert code == 0 and "Traceback" not in err, err
     lines = err.splitlines(keepends=True)
     assert lines[0].startswith("rover-runner: warning: the link key is the public "
                                "development key")
@@ -316,16 +328,7 @@ def test_a_key_every_user_can_read_is_warned_about(tmp_path: Path) -> None:
     key.write_text("ab" * 32 + "\n")
     key.chmod(0o644)
     cfg = hardware_config(tmp_path, **{str(ROOT / "configs/dev-link.key"): str(key)})
-    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--config", str(cfg)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert _read_line(proc.stdout).startswith("rover-runner: boot ")
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
+    _code, err = hardware_run(cfg, signal.SIGTERM)
     assert err.splitlines()[0] == (f"rover-runner: warning: link key file {key} is readable "
                                    "by every user (mode 644); chmod 0640 it")
     assert "development key" not in err

@@ -5,8 +5,6 @@ from __future__ import annotations
 import os
 import signal
 import socket
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,8 +12,7 @@ from pathlib import Path
 import pytest
 
 from rover_tui.rover.sdnotify import SdNotify
-from tests.rover.helpers import ROOT
-from tests.rover.test_cli import _read_line, hardware_config
+from tests.rover.test_cli import hardware_config, hardware_run
 
 
 @pytest.fixture
@@ -73,19 +70,13 @@ def test_the_hardware_runner_is_ready_then_kept_alive_by_its_ticks(
         tmp_path: Path, listener: tuple[socket.socket, str]) -> None:
     sock, path = listener
     env = dict(os.environ, NOTIFY_SOCKET=path, WATCHDOG_USEC="400000")
-    proc = subprocess.Popen([sys.executable, "-m", "rover_tui.rover.cli", "--config",
-                             str(hardware_config(tmp_path))], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert _read_line(proc.stdout).startswith("rover-runner: boot ")
+
+    def at_boot() -> None:
         assert sock.recv(4096).decode().startswith("READY=1\nSTATUS=boot ")
         t0 = time.monotonic()
         alive = [sock.recv(4096).decode() for _ in range(5)]
         assert alive == ["WATCHDOG=1"] * 5 and time.monotonic() - t0 < 2.0
-        proc.send_signal(signal.SIGTERM)
-        proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
-    assert proc.returncode == 0 and "STOPPING=1" in received(sock)
+
+    code, _err = hardware_run(hardware_config(tmp_path), signal.SIGTERM, env=env,
+                              at_boot=at_boot)
+    assert code == 0 and "STOPPING=1" in received(sock)

@@ -324,8 +324,9 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
             f"log: {{path: {d / 'run.jsonl'}}}\n{extra_config}")
         t_spawn = time.monotonic()
         runner_cmd = runner_prefix or ("-m", "rover_tui.rover.cli")
+        err = (d / "runner.err").open("w")  # its warnings (the dev key) only if it fails
         runner = subprocess.Popen([sys.executable, *runner_cmd, "--config", str(cfg)], cwd=ROOT,
-                                  stdout=subprocess.DEVNULL)
+                                  stdout=subprocess.DEVNULL, stderr=err)
         op = Operator(host, plan, upload=not idle)
         probe = PageProbe(runner.pid) if pages else None
         cpu0 = wall0 = math.nan
@@ -348,6 +349,9 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
         finally:
             runner.terminate()
             runner.wait(20)
+            err.close()
+            if runner.returncode != 0:
+                sys.stderr.write((d / "runner.err").read_text())
             bridge.terminate()
             bridge.wait(20)
             host.close()

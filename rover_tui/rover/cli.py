@@ -313,7 +313,7 @@ def _hardware(args: argparse.Namespace) -> int:
     from rover_tui.rover.core import RoverCore
     from rover_tui.rover.motors import make_motors
     from rover_tui.rover.realtime import PortWatch, RealtimeLoop
-    from rover_tui.rover.runlog import RunLog
+    from rover_tui.rover.runlog import RunLog, utc_now
     from rover_tui.rover.sdnotify import SdNotify
 
     cfg = _rover_config(args)
@@ -335,7 +335,7 @@ def _hardware(args: argparse.Namespace) -> int:
             if log_path is not None:
                 log = RunLog(log_path)
             core = RoverCore(cfg, site, key, boot_id=boot, start_s=now, log=log)
-            core.write_header(now, config=cfg.source, argv=sys.argv[1:])
+            core.write_header(now, config=cfg.source, argv=sys.argv[1:], utc=utc_now())
     except BaseException:
         motors.close()
         raise

@@ -4,7 +4,9 @@ This module owns the log's file format. One JSON object per line, ``"k"`` naming
 record kind and ``"t"`` its time (s, on the runner's clock; measurement time for ranges
 and IMU samples)::
 
-    hdr    version, software, boot id, nav settings (site, policy, filter, params), sim
+    hdr    version, software, boot id, nav settings (site, policy, filter, params), sim;
+           ``utc``: the date and time at its ``t`` (wall time of any record: utc + t - t_hdr)
+    dev    an RCM / IMU port lost or open again (an input of the navigation core)
     rng    a range: raw RANGE_INFO fields, the policy's assessment, the filter's innovation
     imu    an IMU sample: yaw (rad), packet counter
     tick   a control cycle: estimate (or none), wheel command, executor state
@@ -48,6 +50,7 @@ reader name the line of a record it cannot use.
 
 from __future__ import annotations
 
+import datetime
 import json
 import math
 import os
@@ -98,6 +101,13 @@ def _row5(values: tuple[float, ...]) -> str:
         if "n" not in text:
             return text
     return "[" + ",".join([_r(v, 5) for v in values]) + "]"
+
+
+def utc_now() -> str:
+    """The wall-clock time for a header's ``utc`` (ISO 8601, ms): record times ``t`` are
+    the runner's monotonic clock (virtual in simulation), so the header ties its own ``t``
+    to the date and time, for matching a log with a video or a lab notebook."""
+    return datetime.datetime.now(datetime.UTC).isoformat(timespec="milliseconds")
 
 
 class RunLog:

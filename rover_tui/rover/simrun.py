@@ -26,7 +26,7 @@ from rover_tui.nav.types import Pose2D
 from rover_tui.rover.config import RoverConfig, control_params, executor_params
 from rover_tui.rover.core import RoverCore
 from rover_tui.rover.motors import SimDriver
-from rover_tui.rover.runlog import RunLog
+from rover_tui.rover.runlog import RunLog, utc_now
 from rover_tui.rover.selfhost import MissionClient
 from rover_tui.rover.simloop import SimLoop
 from rover_tui.sim.config import SimConfig
@@ -71,7 +71,8 @@ def build(site: Site, sim: SimConfig, rover: RoverConfig, *, mission: Mission | 
     log = RunLog(str(log_path).replace("{boot}", "sim")) if log_path else None
     boot = new_boot_id()
     core = RoverCore(rover, site, key, boot_id=boot, start_s=rig.now_s, log=log)
-    core.write_header(rig.now_s, sim={"seed": sim.seed, "config": _sim_json(sim)},
+    core.write_header(rig.now_s, utc=utc_now(),
+                      sim={"seed": sim.seed, "config": _sim_json(sim)},
                       mission=mission.name if mission is not None else None)
     client = None
     if mission is not None:

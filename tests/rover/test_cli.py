@@ -271,6 +271,7 @@ def test_ports_that_cannot_be_opened_are_reported_once_each(tmp_path: Path) -> N
         for name, tty in (("imu", "ttyO4"), ("rcm", "ttyO1"), ("xbee", "ttyO5"))]
     log = read_log(tmp_path / "run.jsonl")
     events = [(r["code"], r["text"]) for r in log.of_kind("ev")]
+    assert log.records[0]["utc"].endswith("+00:00")  # the hardware header has the date
     assert events.pop() == ("RUNNER.STOP", "runner stopping: stopped (SIGINT)")
     assert sorted(code for code, _ in events) == ["IMU.PORT", "RCM.PORT", "XBEE.PORT"]
     assert sorted(f"rover-runner: {text}\n" for _, text in events) == sorted(lines)

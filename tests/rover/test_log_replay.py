@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import itertools
 import json
 import math
@@ -43,6 +44,8 @@ def test_the_log_holds_every_kind_of_record(square_log: Path) -> None:
     assert fine > 100
     assert len(imu) / duration == pytest.approx(100, rel=0.02)
     assert log.records[-1]["k"] == "end"
+    utc = datetime.datetime.fromisoformat(log.records[0]["utc"])  # ties t to the date
+    assert abs((datetime.datetime.now(datetime.UTC) - utc).total_seconds()) < 600
 
 
 def test_replay_reproduces_the_logged_estimates_exactly(square_log: Path) -> None:

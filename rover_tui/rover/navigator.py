@@ -328,8 +328,7 @@ class Navigator:
             est = self.thesis.estimate(t_s)
         lost = self.devices_lost
         health = SensorHealth(self.last_position_t_s, self.last_imu_t_s,
-                              lost.get("rcm", ""), lost.get("imu", "")) if lost else \
-            SensorHealth(self.last_position_t_s, self.last_imu_t_s)
+                              lost.get("rcm", ""), lost.get("imu", ""))
         out = self.executor.update(t_s, est, None, health)
         if self.ekf is not None:
             self.ekf.set_wheels(t_s, out.command)

@@ -264,9 +264,12 @@ class RealtimeLoop:
         return False
 
     def _apply_wheels(self, now_s: float) -> None:
-        if self.motors.tripped and not self._tripped:  # the driver's own watchdog thread
-            self._tripped = True  # cut them while this loop stalled: say so before the
-            self.core.motor_watchdog_tripped(now_s)  # update that turns them on again
+        if self.motors.tripped and not self._tripped and self.ticks:
+            # The driver's own watchdog thread cut them while this loop stalled: say so
+            # before the update that turns them on again. (Before the first tick it is the
+            # start-up, between setting the motors up and running, not a stall.)
+            self._tripped = True
+            self.core.motor_watchdog_tripped(now_s)
         self.motors.set(self.core.wheels, now_s)
         if self._tripped:
             self._tripped = False

@@ -223,6 +223,7 @@ class RealtimeLoop:
         self._stop = False
         self.stop_reason = ""
         self._tripped = False
+        self._applied = False  # a wheel command went to the motors (the first tick ran)
 
     def stop(self, reason: str = "stop requested") -> None:
         """End ``run`` within a tick; ``reason`` (e.g. the signal's name) goes to the log's
@@ -264,13 +265,14 @@ class RealtimeLoop:
         return False
 
     def _apply_wheels(self, now_s: float) -> None:
-        if self.motors.tripped and not self._tripped and self.ticks:
+        if self.motors.tripped and not self._tripped and self._applied:
             # The driver's own watchdog thread cut them while this loop stalled: say so
             # before the update that turns them on again. (Before the first tick it is the
             # start-up, between setting the motors up and running, not a stall.)
             self._tripped = True
             self.core.motor_watchdog_tripped(now_s)
         self.motors.set(self.core.wheels, now_s)
+        self._applied = True
         if self._tripped:
             self._tripped = False
             self.core.motor_watchdog_cleared(now_s)

@@ -20,7 +20,7 @@ from rover_tui.errors import TransportError
 from rover_tui.link.transport import PolledLink
 from rover_tui.nav.mission import encode_plan
 from rover_tui.nav.site import DEFAULT_SITE
-from rover_tui.nav.types import OperatorCommand, RunState
+from rover_tui.nav.types import STOP, OperatorCommand, RunState
 from rover_tui.rover.config import RoverConfig
 from rover_tui.rover.core import RoverCore
 from rover_tui.rover.motors import SimDriver
@@ -124,6 +124,8 @@ def test_a_trip_by_the_drivers_own_watchdog_thread_is_reported() -> None:
             state["cut"] = rig.now_s
         return "cut" in state and rig.now_s > state["cut"] + 0.5
 
+    loop.motors.set(STOP, rig.now_s)  # set up (SysfsMotors: fed at start), then a slow
+    assert loop.motors.check_watchdog(rig.now_s + 1.0)  # start-up: not a stall
     loop.run(until=until)
     assert said == ["tripped", "cleared"]
 

@@ -263,6 +263,67 @@ def test_a_host_port_that_takes_no_bytes_drops_them_instead_of_blocking() -> Non
     os.close(p.w)
 
 
+class FullRadio:
+    """A host port whose descriptor is a pipe nobody reads (a radio holding CTS off)."""
+
+    def __init__(self) -> None:
+        self.r, self.w = os.pipe()
+        os.set_blocking(self.w, False)
+        self.fill()
+        self.slow_writes = 0
+
+    def fill(self) -> None:
+        with contextlib.suppress(BlockingIOError):
+            while True:
+                os.write(self.w, b"x" * 65536)
+
+    def drain(self) -> None:
+        os.set_blocking(self.r, False)
+        with contextlib.suppress(BlockingIOError):
+            while os.read(self.r, 65536):
+                pass
+
+    def fileno(self) -> int:
+        return self.w
+
+    def read_available(self) -> bytes:
+        return b""
+
+    def write(self, data: bytes) -> bool:
+        self.slow_writes += 1  # the blocking path: must not be taken
+        return True
+
+    def service(self) -> None:
+        return
+
+
+def test_a_radio_that_takes_no_bytes_is_logged_once_and_when_it_flows_again() -> None:
+    loop, _client, rig, core = build("straight-3m")
+    radio = FullRadio()
+    loop.ports["host"] = radio
+    loop._io["host"] = _FastPort(radio, lossy=True)
+
+    def select(r: object, w: object, x: object, timeout: float) -> tuple[list[int], ...]:
+        rig.advance_to(rig.now_s + timeout)  # the virtual clock, as sleep_fn does
+        return [], [], []
+
+    loop.select_fn = select
+    notes: list[tuple[str, bool]] = []
+    core.port_note = lambda port, now, text, *, error: notes.append((text, error))  # type: ignore[method-assign]
+    loop.run(until=lambda: rig.now_s > 4.0)  # heartbeats (and events) go nowhere
+    full = "xbee: the radio is not taking bytes (flow control or a full buffer): dropping"
+    assert notes == [(f"{full} host frames", True)]
+    assert radio.slow_writes == 0 and loop._io["host"].dropped > 0
+    radio.drain()
+    loop._stop = False
+    loop.run(until=lambda: rig.now_s > 8.0)
+    text, error = notes[1]
+    assert text.startswith("xbee: taking bytes again; ") and text.endswith(
+        " bytes of host frames dropped") and not error
+    for fd in (radio.r, radio.w):
+        os.close(fd)
+
+
 def test_a_stream_set_faster_than_the_control_rate_gets_its_own_ticks() -> None:
     fast = dataclasses.replace(RoverConfig(), link=dataclasses.replace(
         RoverConfig().link, telemetry_hz=40.0))

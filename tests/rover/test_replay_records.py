@@ -237,3 +237,24 @@ def test_known_kinds_that_carry_no_input_are_not_noted(straight_log: Path,
     lines.insert(6, '{"k":"param","t":0.1,"name":"safety.link_lost_pause","value":1.0}')
     rep = replay(_write(tmp_path / "auth.jsonl", lines))
     assert rep.exact and rep.notes == []
+
+
+@pytest.mark.parametrize("lost, expect", [
+    ("yes", "field 'lost' must be true or false, got \"yes\""),
+    (True, None)])
+def test_a_device_record_is_an_input_with_checked_fields(
+        straight_log: Path, tmp_path: Path, lost: Any, expect: str | None) -> None:
+    lines = _lines(straight_log)
+    i = next(k for k, line in enumerate(lines) if json.loads(line)["k"] == "tick") + 200
+    t = json.loads(lines[i])["t"]
+    dev = {"k": "dev", "t": t, "dev": "rcm", "lost": lost, "why": "no position: gone"}
+    bad = _write(tmp_path / "dev.jsonl", [*lines[:i], json.dumps(dev), *lines[i:]])
+    if expect is not None:
+        with pytest.raises(LogError, match=f"line {i + 1}: dev record: {expect}"):
+            replay(bad)
+        return
+    rep = replay(bad)  # the nav core now faults where the log's run did not: a mismatch
+    edited = _lines(bad)
+    next_tick = next(k for k in range(i + 1, len(edited)) if json.loads(edited[k])["k"] == "tick")
+    assert not rep.exact and rep.final_state == "FAULT"
+    assert rep.first_mismatch_line == next_tick + 1  # at the first tick after it

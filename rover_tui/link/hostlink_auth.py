@@ -69,13 +69,13 @@ def check_key(key: bytes, *, source: str = "link key", file: str | None = None) 
     """``key`` if it is long enough, else ``ConfigError`` (the message never shows the key)."""
     if not isinstance(key, (bytes, bytearray)):
         raise ConfigError(Issue(f"{source}: expected bytes, got {type(key).__name__}",
-                                file=file, field="key"))
+                                file=file, field=None if file else "key"))
     if len(key) < KEY_MIN_BYTES:
         raise ConfigError(Issue(
             f"{source}: {len(key)} bytes is too short; at least {KEY_MIN_BYTES} bytes "
             f"({2 * KEY_MIN_BYTES} hex digits) are required (make one with "
             "`openssl rand -hex 32`)",
-            file=file, field="key",
+            file=file, field=None if file else "key",  # a key file is the key
         ))
     return bytes(key)
 
@@ -89,11 +89,11 @@ def key_from_hex(text: str, *, source: str = "link key", file: str | None = None
     if bad:
         raise ConfigError(Issue(
             f"{source}: expected hex digits, found {len(bad)} other character(s)",
-            file=file, field="key",
+            file=file, field=None if file else "key",  # a key file is the key
         ))
     if len(digits) % 2:
         raise ConfigError(Issue(f"{source}: odd number of hex digits ({len(digits)})",
-                                file=file, field="key"))
+                                file=file, field=None if file else "key"))
     return check_key(bytes.fromhex(digits), source=source, file=file)
 
 
@@ -109,13 +109,13 @@ def load_key_file(path: str | os.PathLike[str]) -> bytes:
     try:
         text = p.read_text(encoding="ascii")
     except FileNotFoundError:
-        raise ConfigError(Issue("link key file not found", file=str(p), field="key")) from None
+        raise ConfigError(Issue("link key file not found", file=str(p))) from None
     except UnicodeDecodeError as exc:
         raise ConfigError(Issue(f"link key file is not hex text (byte {exc.start} is not "
-                                "ASCII)", file=str(p), field="key")) from None
+                                "ASCII)", file=str(p))) from None
     except OSError as exc:
         raise ConfigError(Issue(f"cannot read link key file: {exc.strerror or exc}",
-                                file=str(p), field="key")) from None
+                                file=str(p))) from None
     lines = [ln for ln in text.splitlines() if not ln.lstrip().startswith("#")]
     return key_from_hex("\n".join(lines), source="link key file", file=str(p))
 

@@ -111,6 +111,7 @@ def test_key_file_problems_name_the_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="not found") as err:
         load_key_file(tmp_path / "missing.key")
     assert err.value.issues[0].file == str(tmp_path / "missing.key")
+    assert err.value.issues[0].field is None  # the file is the key: no "field 'key'"
     binary = tmp_path / "binary.key"
     binary.write_bytes(bytes(range(200, 240)))
     with pytest.raises(ConfigError, match=r"not hex text \(byte 0 is not ASCII\)"):

@@ -36,8 +36,6 @@ from rover_tui.link.hostlink_auth import DEV_KEY_FILE
 __all__ = ["API_MODES", "DEV_KEY_FILE", "THEMES", "Settings", "load_settings"]
 
 THEMES = {"dark": "textual-dark", "light": "textual-light"}
-
-"""The development key the simulated rover uses by default (committed, not secret)."""
 API_MODES = (0, 1, 2)
 
 

@@ -328,8 +328,7 @@ def _hardware(args: argparse.Namespace) -> int:
     # error that leaves no run log behind (systemd would otherwise leave one per restart).
     motors = make_motors(cfg.motors, cfg.safety.watchdog_s)
     now = clock()
-    log_path = None if cfg.log.path is None else \
-        str(cfg.log.path).replace("{boot}", f"{boot:016x}")
+    log_path = _log_path(cfg, boot)
     try:
         with _run_log_errors(log_path, cfg, args):
             if log_path is not None:
@@ -372,6 +371,11 @@ def _hardware(args: argparse.Namespace) -> int:
     return 0
 
 
+def _log_path(cfg: Any, boot: int) -> str | None:
+    """The config's run log path for this boot (``{boot}``: the boot id in hex)."""
+    return None if cfg.log.path is None else str(cfg.log.path).replace("{boot}", f"{boot:016x}")
+
+
 def _warn_about_key(path: str | Path | None, key: bytes) -> None:
     """The link key authenticates the operator: say so when it is the public development
     key, or when every user of the rover can read it."""
@@ -411,8 +415,7 @@ def _check(args: argparse.Namespace) -> int:
         return _fail(issues)
     assert site is not None and key is not None
     _warn_about_key(cfg.link.key_file, key)
-    log_path = None if cfg.log.path is None else str(cfg.log.path).replace("{boot}", "0" * 16)
-    problems = hardware_problems(cfg, log_path)
+    problems = hardware_problems(cfg, _log_path(cfg, 0))
     for line in problems:
         print(f"{PROG}: not ready: {line}", file=sys.stderr)
     if problems:

@@ -129,12 +129,17 @@ def duty_of(pct: float, period_ns: int) -> tuple[int, bool]:
     return duty, pct >= 0.0 or duty == 0
 
 
+def channel_dirs(cfg: MotorChannelConfig, root: Path) -> tuple[Path, Path]:
+    """A motor's sysfs PWM channel and direction GPIO folders (there once exported)."""
+    return (root / "sys/class/pwm" / f"pwmchip{cfg.pwm_chip}" / f"pwm{cfg.pwm_index}",
+            root / "sys/class/gpio" / f"gpio{cfg.dir_gpio}")
+
+
 class _Channel:
     def __init__(self, cfg: MotorChannelConfig, root: Path, truncate: bool) -> None:
         self.cfg = cfg
         self.truncate = truncate
-        self.pwm = root / "sys/class/pwm" / f"pwmchip{cfg.pwm_chip}" / f"pwm{cfg.pwm_index}"
-        self.gpio = root / "sys/class/gpio" / f"gpio{cfg.dir_gpio}"
+        self.pwm, self.gpio = channel_dirs(cfg, root)
         self.duty_ns = -1
         self.forward: bool | None = None
         self._duty_fd = -1
@@ -320,7 +325,7 @@ def motors_off(cfg: MotorsConfig) -> list[str]:
     done: list[str] = []
     failed: list[str] = []
     for c in cfg.channels:
-        ch = _Channel(c, root, truncate=root.resolve() != Path("/"))
+        ch = _Channel(c, root, truncate=False)  # write() truncates; rewrite() is not used
         if not ch.pwm.is_dir():
             done.append(f"{c.name}: {ch.pwm} not exported (off)")
             continue

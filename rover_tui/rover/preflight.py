@@ -15,6 +15,7 @@ import stat
 from pathlib import Path
 
 from rover_tui.rover.config import MotorsConfig, RoverConfig
+from rover_tui.rover.motors import channel_dirs
 
 
 def _device(name: str, url: str) -> list[str]:
@@ -65,12 +66,10 @@ def motor_problems(cfg: MotorsConfig) -> list[str]:
     root = Path(cfg.sysfs_root)
     out: list[str] = []
     for c in cfg.channels:
-        chip = root / "sys/class/pwm" / f"pwmchip{c.pwm_chip}"
-        out += _writable_or_exportable(f"{c.name} PWM", chip / f"pwm{c.pwm_index}",
-                                       chip / "export")
-        gpio = root / "sys/class/gpio"
-        out += _writable_or_exportable(f"{c.name} direction GPIO", gpio / f"gpio{c.dir_gpio}",
-                                       gpio / "export")
+        pwm, gpio = channel_dirs(c, root)  # the driver's paths; export is beside them
+        out += _writable_or_exportable(f"{c.name} PWM", pwm, pwm.parent / "export")
+        out += _writable_or_exportable(f"{c.name} direction GPIO", gpio,
+                                       gpio.parent / "export")
     return out
 
 

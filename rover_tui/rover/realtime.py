@@ -93,14 +93,10 @@ class _FastPort:
         fd = self.fd()
         if fd is None:  # all there is, as below: a chunk at a time
             size = getattr(self.port, "chunk_size", READ_CHUNK)
-            data: bytes = self.port.read_available()
-            if len(data) < size:
-                return data
-            parts = [data]
-            while len(data) == size:
-                data = self.port.read_available()
-                parts.append(data)
-            return b"".join(parts)
+            parts: list[bytes] = [self.port.read_available()]
+            while len(parts[-1]) == size:
+                parts.append(self.port.read_available())
+            return parts[0] if len(parts) == 1 else b"".join(parts)
         chunks: list[bytes] = []
         while True:
             try:

@@ -148,11 +148,18 @@ def _number(rec: dict[str, Any], name: str) -> float:
     return x
 
 
-def _integer(rec: dict[str, Any], name: str) -> int:
-    v = rec.get(name, _MISSING)
-    if type(v) is not int:
-        raise _wrong(name, "an integer", v)
+def _typed(rec: dict[str, Any], name: str, kind: type, what: str,
+           default: object = _MISSING) -> Any:
+    """``rec[name]`` if it is exactly a ``kind`` (``type()``: true is not an integer)."""
+    v = rec.get(name, default)
+    if type(v) is not kind:
+        raise _wrong(name, what, v)
     return v
+
+
+def _integer(rec: dict[str, Any], name: str) -> int:
+    value: int = _typed(rec, name, int, "an integer")
+    return value
 
 
 def _optional_integer(rec: dict[str, Any], name: str) -> int | None:
@@ -163,17 +170,13 @@ def _optional_integer(rec: dict[str, Any], name: str) -> int | None:
 
 
 def _flag(rec: dict[str, Any], name: str) -> bool:
-    v = rec.get(name, _MISSING)
-    if type(v) is not bool:
-        raise _wrong(name, "true or false", v)
-    return v
+    value: bool = _typed(rec, name, bool, "true or false")
+    return value
 
 
 def _text(rec: dict[str, Any], name: str, default: str | None = None) -> str:
-    v = rec.get(name, _MISSING if default is None else default)
-    if type(v) is not str:
-        raise _wrong(name, "a string", v)
-    return v
+    value: str = _typed(rec, name, str, "a string", _MISSING if default is None else default)
+    return value
 
 
 def _yaw(rec: dict[str, Any]) -> float:

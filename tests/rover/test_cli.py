@@ -352,7 +352,8 @@ def test_a_filter_whose_package_is_not_installed_is_one_line(
 
 
 def test_check_reports_every_problem_without_starting(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
     cfg = hardware_config(tmp_path, **{"sites/default.yaml": "sites/missing.yaml",
                                        "configs/dev-link.key": "configs/missing.key"})
     assert main(["--config", str(cfg), "--check"]) == 2  # both files, not the first only
@@ -362,16 +363,18 @@ def test_check_reports_every_problem_without_starting(
     locked = tmp_path / "locked"
     locked.mkdir()
     cfg = hardware_config(tmp_path, **{f"{tmp_path}/run.jsonl": f"{locked}/sub/run.jsonl"})
-    locked.chmod(0o500)
-    try:
-        code = main(["--config", str(cfg), "--check"])
-    finally:
-        locked.chmod(0o700)
+    access = os.access  # the rover user's view: these tests may run as root, who may write
+
+    def no_write_in_locked(path: object, mode: int) -> bool:
+        return not (str(path) == str(locked) and mode & os.W_OK) and access(path, mode)  # type: ignore[arg-type]
+
+    monkeypatch.setattr("rover_tui.rover.preflight.os.access", no_write_in_locked)
+    code = main(["--config", str(cfg), "--check"])
     err = capsys.readouterr().err.splitlines()
     assert code == 1
     assert [ln.split(": ")[2] for ln in err if "not ready" in ln] == [
-        f"rcm {tmp_path}/ttyO1", f"imu {tmp_path}/ttyO4", f"xbee {tmp_path}/ttyO5"] + (
-        [f"log {locked}/sub/run.jsonl"] if os.getuid() != 0 else [])  # root writes anyway
+        f"rcm {tmp_path}/ttyO1", f"imu {tmp_path}/ttyO4", f"xbee {tmp_path}/ttyO5",
+        f"log {locked}/sub/run.jsonl"]
     assert not (tmp_path / "run.jsonl").exists() and not (locked / "sub").exists()
 
 

@@ -34,8 +34,10 @@ shared machine are noisy, so CPU time (not wall time) is what is compared.
 
 ``--variants`` (diagnosis, no bars): the CPU of an empty 50 Hz ``select`` loop in this
 interpreter (the floor under any Python loop at that rate), then Part 2's runner at
-control 10, 20 and 50 Hz, with the IMU at 100 and 50 Hz, and idle (no mission; with and
-without the telemetry and range streams), in alternating rounds (a VM's
+control 10, 20 and 50 Hz, with the IMU at 100 and 50 Hz, idle (no mission; with and
+without the telemetry and range streams), and alone on a CPU (the bridge and the operator
+on the other), with that CPU idle between ticks or kept awake by a ``SCHED_IDLE`` busy loop
+(the difference: what waking an idle vCPU costs, the hypervisor's share), in alternating rounds (a VM's
 run-to-run noise is ~20 %: compare medians of alternating runs, never one pair); then the
 pages of memory the runner touches per tick (root only) and the extra CPU a page costs when
 it is touched cold, right after a sleep: a large part of why a tick after a 100 ms sleep
@@ -241,6 +243,32 @@ class PageProbe:
         return statistics.median(self.counts) if self.counts else math.nan
 
 
+class CpuPinning:
+    """The runner alone on the last CPU, the bridge and this process on the others; with
+    ``spin``, a busy loop at ``SCHED_IDLE`` on the runner's CPU that runs only when the
+    runner does not, so the vCPU never halts between ticks (a diagnosis: it burns a core)."""
+
+    def __init__(self, runner_pid: int, bridge_pid: int, spin: bool) -> None:
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) < 2:
+            raise RuntimeError("pinning the runner alone needs two CPUs")
+        self._mine = set(cpus)
+        alone, others = cpus[-1], set(cpus[:-1])
+        os.sched_setaffinity(runner_pid, {alone})
+        os.sched_setaffinity(bridge_pid, others)
+        os.sched_setaffinity(0, others)
+        self._spinner = subprocess.Popen([sys.executable, "-c", (
+            f"import os\nos.sched_setaffinity(0, {{{alone}}})\n"
+            "os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))\n"
+            "while True:\n    pass")]) if spin else None
+
+    def close(self) -> None:
+        if self._spinner is not None:
+            self._spinner.kill()
+            self._spinner.wait()
+        os.sched_setaffinity(0, self._mine)
+
+
 class Operator:
     """This process as the operator's TUI, on a pty (the runner's XBee)."""
 
@@ -289,7 +317,8 @@ class Operator:
 def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                        extra_config: str = "", imu_rate_hz: int = 100,
                        turns: bool = False, idle: bool = False,
-                       link_extra: str = "", pages: bool = False) -> dict[str, float]:
+                       link_extra: str = "", pages: bool = False,
+                       cpu_alone: str = "") -> dict[str, float]:
     """The runner alone (hardware mode) against the pty bridge in another process.
     ``runner_prefix``: interpreter options for the runner (e.g. ``-m cProfile -o F``);
     ``extra_config``: more rover config YAML (e.g. ``control_hz: 20``); ``turns``: a
@@ -297,7 +326,10 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
     ``idle``: no mission, ``seconds`` of the runner waiting with its devices streaming
     and the host connected; ``link_extra``: more ``link:`` keys (``, telemetry_hz: 0``);
     ``pages``: also count the memory pages the runner touches per tick (``PageProbe``; it
-    disturbs the runner's CPU figure)."""
+    disturbs the runner's CPU figure); ``cpu_alone``: "pinned" puts the runner alone on the
+    last CPU (the bridge and this process on the others), "awake" also keeps that CPU from
+    idling between ticks (``IdleSpinner``), so the difference is what waking an idle vCPU
+    costs the runner."""
     plan = encode_plan(parse_mission(mission_text(seconds, turns)))
     with tempfile.TemporaryDirectory(prefix="rover-bench-") as tmp:
         d = Path(tmp)
@@ -329,6 +361,8 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                                   stdout=subprocess.DEVNULL, stderr=err)
         op = Operator(host, plan, upload=not idle)
         probe = PageProbe(runner.pid) if pages else None
+        pin = CpuPinning(runner.pid, bridge.pid, spin=cpu_alone == "awake") if cpu_alone \
+            else None
         cpu0 = wall0 = math.nan
         try:
             deadline = time.monotonic() + seconds + 60
@@ -347,6 +381,8 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
             hwm = proc_hwm_mb(runner.pid)
             ranges_s, ticks_s = log_rates(d / "run.jsonl", wall1 - wall0)
         finally:
+            if pin is not None:
+                pin.close()
             runner.terminate()
             runner.wait(20)
             err.close()
@@ -426,6 +462,9 @@ def variants(seconds: float = 12.0, rounds: int = 3) -> int:
         "idle, no telemetry/ranges": {"idle": True,
                                       "link_extra": ", telemetry_hz: 0, ranges_hz: 0"},
     }
+    if len(os.sched_getaffinity(0)) >= 2:
+        cases["alone on a CPU"] = {"cpu_alone": "pinned"}
+        cases["alone on a CPU kept awake"] = {"cpu_alone": "awake"}
     got: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(rounds):
         for name, kw in cases.items():

@@ -31,12 +31,45 @@ def read_text(path: str | Path, what: str) -> str:
         raise ConfigError(Issue(f"cannot read {what}: {reason}", file=str(path))) from None
 
 
+class UnsupportedTag:
+    """The value of a scalar whose tag safe YAML cannot build (``!foo``,
+    ``!!python/object``): no typed reader accepts it, and ``kind_of`` names the tag."""
+
+    def __init__(self, tag: str) -> None:
+        self.tag = tag
+
+    def __str__(self) -> str:  # as a key in a message: the tag the person wrote
+        return self.tag
+
+
+def construct_scalar(ctor: yaml.constructor.SafeConstructor, node: yaml.ScalarNode) -> Any:
+    """A scalar's value as safe YAML reads it, or ``UnsupportedTag`` (never an exception)."""
+    try:
+        return ctor.construct_object(node)
+    except yaml.constructor.ConstructorError:
+        return UnsupportedTag(node.tag)
+
+
+def plain_float(node: yaml.Node, value: Any) -> Any:
+    """``value``, or the float a plain (unquoted) scalar spells when YAML 1.1 read it as
+    text: ``1e3`` and ``-2.3e3`` need a dot and a signed exponent to be numbers there,
+    and people write them without (as missions accept them)."""
+    if isinstance(value, str) and isinstance(node, yaml.ScalarNode) and node.style is None:
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
 def kind_of(node: yaml.Node, value: Any = None) -> str:
     """How a node looks to a person ("a mapping", "str 'abc'")."""
     if isinstance(node, yaml.MappingNode):
         return "a mapping"
     if isinstance(node, yaml.SequenceNode):
         return "a list"
+    if isinstance(value, UnsupportedTag):
+        return f"a value with the unsupported YAML tag {value.tag!r} (write the value alone)"
     return "nothing (null)" if value is None else f"{type(value).__name__} {value!r}"
 
 
@@ -58,7 +91,7 @@ class Walker:
         self.lines.setdefault(path, node.start_mark.line + 1)
 
     def scalar(self, node: yaml.Node) -> Any:
-        return self._ctor.construct_object(node) if isinstance(node, yaml.ScalarNode) else node
+        return construct_scalar(self._ctor, node) if isinstance(node, yaml.ScalarNode) else node
 
     def mapping(
         self, node: yaml.Node, path: str, allowed: tuple[str, ...] | None
@@ -105,7 +138,7 @@ class Walker:
         self, node: yaml.Node, path: str, lo: float = -math.inf, hi: float = math.inf
     ) -> float | None:
         self.note(path, node)
-        v = self.scalar(node)
+        v = plain_float(node, self.scalar(node))
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             self.issue(f"expected a finite number; got {kind_of(node, v)}", node, path)
             return None

@@ -60,7 +60,7 @@ from numpy.typing import NDArray
 
 from rover_tui.errors import ConfigError, Issue, RoverError
 from rover_tui.nav.geometry import point_in_polygon
-from rover_tui.yaml_walk import read_text
+from rover_tui.yaml_walk import construct_scalar, kind_of, plain_float, read_text
 
 __all__ = [
     "DEFAULT_SITE",
@@ -346,7 +346,7 @@ class _Reader:
         self, node: yaml.Node, field: str, allowed: tuple[str, ...]
     ) -> dict[str, yaml.Node] | None:
         if not isinstance(node, yaml.MappingNode):
-            self.issue(f"expected a mapping; got {_kind(node)}", node, field)
+            self.issue(f"expected a mapping; got {kind_of(node)}", node, field)
             return None
         out: dict[str, yaml.Node] = {}
         for key_node, value_node in node.value:
@@ -369,12 +369,12 @@ class _Reader:
     def scalar(self, node: yaml.Node) -> Any:
         if not isinstance(node, yaml.ScalarNode):
             return node  # the caller reports the kind
-        return self._constructor.construct_object(node, deep=True)
+        return construct_scalar(self._constructor, node)
 
     def number(self, node: yaml.Node, field: str) -> float | None:
-        value = self.scalar(node)
+        value = plain_float(node, self.scalar(node))
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.issue(f"expected a number (mm); got {_kind(node, value)}", node, field)
+            self.issue(f"expected a number (mm); got {kind_of(node, value)}", node, field)
             return None
         if not math.isfinite(value):
             self.issue(f"expected a finite number; got {value}", node, field)
@@ -384,26 +384,19 @@ class _Reader:
     def integer(self, node: yaml.Node, field: str) -> int | None:
         value = self.scalar(node)
         if isinstance(value, bool) or not isinstance(value, int):
-            self.issue(f"expected an integer; got {_kind(node, value)}", node, field)
+            self.issue(f"expected an integer; got {kind_of(node, value)}", node, field)
             return None
         return value
 
     def string(self, node: yaml.Node, field: str) -> str | None:
         value = self.scalar(node)
         if not isinstance(value, str) or not value.strip():
-            self.issue(f"expected a non-empty string; got {_kind(node, value)}", node, field)
+            self.issue(f"expected a non-empty string; got {kind_of(node, value)}", node, field)
             return None
         return value
 
 
-def _kind(node: yaml.Node, value: Any = None) -> str:
-    if isinstance(node, yaml.MappingNode):
-        return "a mapping"
-    if isinstance(node, yaml.SequenceNode):
-        return "a list"
-    if value is None:
-        return "nothing (null)"
-    return f"{type(value).__name__} {value!r}"
+
 
 
 def parse_site(text: str, filename: str = "<string>") -> Site:
@@ -435,7 +428,7 @@ def parse_site(text: str, filename: str = "<string>") -> Site:
     if "anchors" in top:
         seq = top["anchors"]
         if not isinstance(seq, yaml.SequenceNode):
-            r.issue(f"expected a list of anchors; got {_kind(seq, r.scalar(seq))}", seq, "anchors")
+            r.issue(f"expected a list of anchors; got {kind_of(seq, r.scalar(seq))}", seq, "anchors")
         else:
             for i, item in enumerate(seq.value):
                 path = f"anchors[{i}]"
@@ -497,7 +490,7 @@ def parse_site(text: str, filename: str = "<string>") -> Site:
 
 def _read_boundary(r: _Reader, node: yaml.Node) -> tuple[tuple[float, float], ...] | None:
     if not isinstance(node, yaml.SequenceNode):
-        r.issue(f"expected a list of [x, y] points; got {_kind(node, r.scalar(node))}",
+        r.issue(f"expected a list of [x, y] points; got {kind_of(node, r.scalar(node))}",
                 node, "boundary_mm")
         return None
     points: list[tuple[float, float]] = []
@@ -505,7 +498,7 @@ def _read_boundary(r: _Reader, node: yaml.Node) -> tuple[tuple[float, float], ..
     for i, item in enumerate(node.value):
         path = f"boundary_mm[{i}]"
         if not isinstance(item, yaml.SequenceNode) or len(item.value) != 2:
-            r.issue(f"expected a point [x_mm, y_mm]; got {_kind(item, r.scalar(item))}",
+            r.issue(f"expected a point [x_mm, y_mm]; got {kind_of(item, r.scalar(item))}",
                     item, path)
             ok = False
             continue

@@ -290,3 +290,14 @@ def test_load_site_names_the_file(tmp_path: Path) -> None:
         load_site(path)
     assert exc.value.issues[0].file == str(path)
     assert str(path) in str(exc.value)
+
+
+def test_an_unsupported_yaml_tag_is_an_issue_not_a_traceback() -> None:
+    issue = only_issue(GOOD.replace("name: test", "name: !foo test"))
+    assert (issue.line, issue.field) == (1, "name")
+    assert "unsupported YAML tag '!foo'" in issue.message
+
+
+def test_numbers_in_exponent_form_are_numbers() -> None:
+    site = parse_site(GOOD.replace("x_mm: 4000", "x_mm: 4e3"))
+    assert site.anchor(2).x_m == 4.0

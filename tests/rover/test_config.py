@@ -145,3 +145,11 @@ def test_the_lines_of_the_files_a_config_names_are_kept() -> None:
     assert (c.line_of("site"), c.line_of("link.key_file")) == (site, key)
     assert c.line_of("log.path") is not None and c.line_of("nope") is None
     assert c == dataclasses.replace(c, lines=())  # not part of the value
+
+
+def test_an_unsupported_yaml_tag_is_an_issue_not_a_traceback() -> None:
+    with pytest.raises(ConfigError) as exc:
+        parse_config("ranging:\n  pii: !foo 5\n", "t.yaml")
+    (issue,) = exc.value.issues
+    assert (issue.line, issue.field) == (2, "ranging.pii")
+    assert "unsupported YAML tag '!foo'" in issue.message

@@ -162,3 +162,15 @@ def test_an_empty_anchors_in_range_is_an_error_not_every_anchor() -> None:
     assert [(line, f) for line, f, _ in got] == [(2, "anchors_in_range")]
     assert "at least one anchor id" in got[0][2] and "leave the key out" in got[0][2]
     assert parse_sim_config("seed: 1\n").anchors_in_range is None  # the way to say "all"
+
+
+def test_an_unsupported_yaml_tag_is_an_issue_not_a_traceback() -> None:
+    got = issues("seed: !foo 5\nrange_sigma_mm: !!python/object:os.system 1\n")
+    assert got[0][:2] == (1, "seed") and "unsupported YAML tag '!foo'" in got[0][2]
+    assert got[1][:2] == (2, "range_sigma_mm") and "tag:yaml.org,2002:python/object" in got[1][2]
+
+
+def test_numbers_in_exponent_form_are_numbers() -> None:
+    cfg = parse_sim_config("range_sigma_mm: 1e1\nyaw_offset_deg: -2.5E1\n", "t.yaml")
+    assert (cfg.range_sigma_mm, cfg.yaw_offset_deg) == (10.0, -25.0)
+    assert "got str '1e1'" in issues("range_sigma_mm: '1e1'\n")[0][2]  # quoted: text

@@ -99,7 +99,9 @@ def parser() -> argparse.ArgumentParser:
     mode = p.add_argument_group("mode")
     mode.add_argument("--config", help="rover config YAML (hardware; optional with --sim)")
     mode.add_argument("--sim", action="store_true", help="run on the simulator")
-    mode.add_argument("--replay", metavar="LOG", help="re-run the navigation core on a log")
+    mode.add_argument("--replay", metavar="LOG",
+                      help="re-run the navigation core on a log and compare every tick (exit "
+                           "0 reproduced, 1 mismatch, 2 unreadable log)")
     mode.add_argument("--check", action="store_true",
                       help="with --config: report every config, site, key, device, motor and "
                            "log problem, then exit (0 ready, 1 hardware not ready, 2 config)")
@@ -219,13 +221,16 @@ def _replay(path: str) -> int:
     print(f"replayed {rep.ticks} ticks, {rep.ranges} ranges, {rep.imu_samples} IMU samples, "
           f"{rep.commands} commands, {rep.plans} plans from {path}"
           f"{' (torn last line ignored)' if rep.torn_tail else ''}")
-    if rep.exact:
+    t = rep.first_mismatch_t_s
+    if rep.ticks == 0:
+        print("no control tick in the log: nothing to reproduce or contradict")
+    elif rep.exact:
         print("estimates, wheel commands and states: reproduced exactly")
     else:
         print(f"MISMATCH: {rep.estimate_mismatches} estimates (max "
               f"{rep.max_position_diff_m * 1000:.3f} mm), {rep.command_mismatches} commands, "
               f"{rep.state_mismatches} states, first at line {rep.first_mismatch_line} "
-              f"(t = {rep.first_mismatch_t_s} s)")
+              f"(t = {'?' if t is None else f'{t:.3f}'} s)")
     for note in rep.notes:  # one line per run of a log with several; kinds skipped
         print(note)
     if rep.logged_truth_rmse_m is not None and rep.replay_truth_rmse_m is not None:

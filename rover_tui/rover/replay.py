@@ -232,7 +232,8 @@ def _command(rec: dict[str, Any]) -> OperatorCommand:
 # -- comparison ---------------------------------------------------------------------------
 def _close(logged: tuple[float, ...] | None, row: tuple[float, ...] | None) -> bool:
     """The rounded logged estimate agrees with ``row`` to its 10 um / 1e-5 rad rounding
-    (the digest decides exactness; this tells an estimate change from a command change)."""
+    (with the digest it decides exactness, and tells an estimate change from a command
+    change)."""
     if logged is None or row is None:
         return logged is None and row is None
     for a, b in zip(logged, row, strict=True):
@@ -242,6 +243,11 @@ def _close(logged: tuple[float, ...] | None, row: tuple[float, ...] | None) -> b
         elif not abs(a - b) <= 6e-6:
             return False
     return True
+
+
+def _close_pct(logged: tuple[float, float], cmd: tuple[float, float]) -> bool:
+    """The logged wheel duties agree with ``cmd`` to their 0.001 % rounding."""
+    return all(abs(a - b) <= 6e-4 for a, b in zip(logged, cmd, strict=True))
 
 
 class _Truth:
@@ -303,12 +309,15 @@ def _lines(run: ReplayReport) -> str:
 def _outcome(run: ReplayReport) -> str:
     if run.last_line == run.first_line:
         return "a header with nothing to replay"
+    if run.ticks == 0:
+        return "no control tick to compare (nothing was reproduced or contradicted)"
     if run.exact:
         return f"{run.ticks} ticks, reproduced exactly"
+    t = run.first_mismatch_t_s
     return (f"{run.ticks} ticks, MISMATCH: {run.estimate_mismatches} estimates (max "
             f"{run.max_position_diff_m * 1000:.3f} mm), {run.command_mismatches} commands, "
             f"{run.state_mismatches} states, first at line {run.first_mismatch_line} "
-            f"(t = {run.first_mismatch_t_s} s)")
+            f"(t = {'?' if t is None else f'{t:.3f}'} s)")
 
 
 def _replay_run(log: LogRead, path: str, span: range) -> ReplayReport:
@@ -323,7 +332,13 @@ def _replay_run(log: LogRead, path: str, span: range) -> ReplayReport:
                        f"{LOG_VERSION}")
     try:
         settings = NavSettings.from_json(hdr["nav"])
-    except (KeyError, TypeError, ValueError, RoverError) as exc:
+    except KeyError as exc:
+        raise LogError(f"{where}: the header's nav settings are unusable: field "
+                       f"{exc.args[0]!r} is missing") from None
+    except (TypeError, AttributeError) as exc:
+        raise LogError(f"{where}: the header's nav settings are unusable: a field has the "
+                       f"wrong type ({exc})") from None
+    except (ValueError, RoverError) as exc:
         raise LogError(f"{where}: the header's nav settings are unusable: {exc}") from None
     nav = Navigator(settings)
     rep = ReplayReport(path, first_line=span.start + 1, last_line=span.stop)
@@ -364,19 +379,25 @@ def _replay_run(log: LogRead, path: str, span: range) -> ReplayReport:
                 logged = _logged_row(rec)
                 digest = _text(rec, "d")
                 state = _integer(rec, "s")
+                logged_lr = (_number(rec, "l"), _number(rec, "r"))
                 out = nav.tick(t)
                 rep.ticks += 1
                 row = estimate_row(nav.estimate)
+                cmd = (out.command.left_pct, out.command.right_pct)
                 bad = False
-                if tick_digest(row, out.command.left_pct, out.command.right_pct) != digest:
+                # The digest is the exact check; the rounded fields people (and the TUI's
+                # replay, the CSV export) read must agree with it too, or the line was edited.
+                if (tick_digest(row, *cmd) != digest or not _close(logged, row)
+                        or not _close_pct(logged_lr, cmd)):
                     bad = True
-                    if (logged is None) != (row is None) or not _close(logged, row):
+                    if not _close(logged, row):
                         rep.estimate_mismatches += 1
                     else:
                         rep.command_mismatches += 1
                     if logged is not None and row is not None:
                         d = math.hypot(row[0] - logged[0], row[1] - logged[1])
-                        rep.max_position_diff_m = max(rep.max_position_diff_m, d)
+                        if math.isfinite(d):
+                            rep.max_position_diff_m = max(rep.max_position_diff_m, d)
                 if int(out.state) != state:
                     rep.state_mismatches += 1
                     bad = True

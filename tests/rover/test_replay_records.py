@@ -182,6 +182,35 @@ def test_a_mismatch_in_one_run_is_reported_for_that_run(two_runs_log: Path,
     assert main(["--replay", str(tmp_path / "changed.jsonl")]) == 1
 
 
+def _shift_e(rec: Record) -> None:
+    rec["e"][0] += 0.01
+
+
+@pytest.mark.parametrize("edit, estimates, commands", [
+    (_shift_e, 1, 0),           # 1 cm off in x: the digest alone still matched
+    (_set("l", 55.5), 0, 1),    # a wheel duty edited
+])
+def test_logged_fields_that_disagree_with_the_digest_are_a_mismatch(
+        straight_log: Path, tmp_path: Path, edit: Callable[[Record], None], estimates: int,
+        commands: int, capsys: pytest.CaptureFixture[str]) -> None:
+    """The digest proves the core's exact output; the rounded ``e``, ``l``, ``r`` that people,
+    the TUI's replay and its CSV export read must be that output too."""
+    path, line = _edited(straight_log, tmp_path / "e.jsonl", "tick", edit, nth=200)
+    rep = replay(path)
+    assert not rep.exact and rep.first_mismatch_line == line, rep.as_dict()
+    assert (rep.estimate_mismatches, rep.command_mismatches) == (estimates, commands)
+    assert main(["--replay", str(path)]) == 1
+    assert "MISMATCH" in capsys.readouterr().out
+
+
+def test_a_log_with_no_tick_says_there_was_nothing_to_compare(
+        straight_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = _write(tmp_path / "hdr.jsonl", _lines(straight_log)[:1])
+    assert main(["--replay", str(path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[1] == "no control tick in the log: nothing to reproduce or contradict"
+
+
 def test_a_second_run_of_another_log_version_is_an_error_naming_its_line(
         two_runs_log: Path, tmp_path: Path) -> None:
     lines = _lines(two_runs_log)
@@ -258,3 +287,19 @@ def test_a_device_record_is_an_input_with_checked_fields(
     next_tick = next(k for k in range(i + 1, len(edited)) if json.loads(edited[k])["k"] == "tick")
     assert not rep.exact and rep.final_state == "FAULT"
     assert rep.first_mismatch_line == next_tick + 1  # at the first tick after it
+
+
+@pytest.mark.parametrize("edit, expect", [
+    (lambda hdr: hdr.pop("nav"), "field 'nav' is missing"),
+    (lambda hdr: hdr["nav"].__setitem__("site", "lab"), "a field has the wrong type"),
+])
+def test_an_unusable_header_says_which_field(straight_log: Path, tmp_path: Path,
+                                             edit: Callable[[Record], object],
+                                             expect: str) -> None:
+    lines = _lines(straight_log)
+    hdr = json.loads(lines[0])
+    edit(hdr)
+    lines[0] = json.dumps(hdr)
+    with pytest.raises(LogError, match=rf"line 1: the header's nav settings are unusable: "
+                                       rf"{expect}"):
+        replay(_write(tmp_path / "hdr.jsonl", lines))

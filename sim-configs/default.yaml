@@ -4,7 +4,8 @@ seed: 0
 trace_interval_s: 0.05
 
 # P410 RCM (thesis 2.6, protocols §1)
-pii: 5                    # 8.5 ms conversations (thesis fig. 2.6.5)
+pii: 5                    # power-on PII, 8.5 ms conversations (thesis fig. 2.6.5);
+                          # the runner sets its own (rover config ranging.pii)
 rcm_baud: 115200
 range_sigma_mm: 23        # LOS precision, 2.3 cm
 range_bias_mm: {}         # anchor id -> mm (measured - true)
@@ -13,7 +14,8 @@ nlos: []
 anchors_in_range: null    # null: every anchor of the site answers
 
 # Xsens MTi-3 (thesis 3.2.3, protocols §2)
-imu_rate_hz: 100          # factory output rate (quaternion + packet counter)
+imu_rate_hz: 100          # factory output rate (quaternion + packet counter); the
+                          # runner configures its own (devices.imu.rate_hz)
 imu_baud: 115200
 yaw_sigma_deg: 1.0
 yaw_drift_deg_per_min: 0.1

@@ -498,7 +498,7 @@ class MissionExecutor:
                 return self._fault_now(
                     t_s,
                     FaultKind.STEP_TIMEOUT,
-                    f"leg {self._leg_index} took {elapsed:.1f} s (timeout {limit:.1f} s)",
+                    f"the {leg.kind.value} leg took {elapsed:.1f} s (timeout {limit:.1f} s)",
                     events,
                 )
             step = self._step_leg(leg, elapsed, t_s, dt)

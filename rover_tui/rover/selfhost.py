@@ -65,6 +65,20 @@ def drop_frames(data: bytes, msg_type: int) -> bytes:
     return b"".join(out)
 
 
+def _not_ready(flags: TelemetryFlags | None) -> str:
+    """Why the rover's telemetry never said "ready to start", from its last health flags."""
+    if flags is None:
+        return "no telemetry from the rover"
+    missing = []
+    if not flags & TelemetryFlags.POSITION_VALID:
+        missing.append("no valid position" + ("" if flags & TelemetryFlags.RCM_OK else
+                                              " (the RCM is not ranging)"))
+    if not flags & TelemetryFlags.IMU_OK:
+        missing.append("no IMU yaw")
+    return ("the rover still reported " + " and ".join(missing)) if missing else \
+        "position or IMU never ready"
+
+
 @dataclass(frozen=True, slots=True)
 class ClientLog:
     t_s: float
@@ -98,6 +112,7 @@ class MissionClient:
         self._next_try_s = 0.0
         self._start_rid: int | None = None
         self._last_fault = ""
+        self._last_flags: TelemetryFlags | None = None
 
     @property
     def finished(self) -> bool:
@@ -140,7 +155,7 @@ class MissionClient:
             return
         if self.phase in ("waiting_sensors", "starting") and self._ready_s is not None \
                 and now_s - self._ready_s > self.start_timeout_s:
-            why = self.reason or "position or IMU never ready"
+            why = self.reason or _not_ready(self._last_flags)
             self._finish(now_s, "failed", f"not started within {self.start_timeout_s:g} s "
                                           f"of the upload: {why}")
             return
@@ -166,6 +181,7 @@ class MissionClient:
         elif isinstance(ev, TelemetryReceived):
             tm = ev.telemetry
             self.last_state = tm.state
+            self._last_flags = tm.flags
             if self.phase == "waiting_sensors" and tm.plan_id == self.plan_id \
                     and tm.flags & _READY == _READY and tm.state is RunState.LOADED:
                 self.phase = "starting"

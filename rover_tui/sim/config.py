@@ -76,8 +76,10 @@ class SimConfig:
     """Truth trace grid (s); samples are also taken at every wheel command."""
     # --- P410 RCM (protocols §1, thesis 2.6)
     pii: int = 5
-    """Pulse integration index 4..10; sets the conversation time (PII 5: 8.5 ms, thesis
-    fig. 2.6.5; PII 7: 20 ms; PII 9: 67 ms). The thesis settled on 5."""
+    """The simulated RCM's power-on pulse integration index 4..10, which sets the
+    conversation time (PII 5: 8.5 ms, thesis fig. 2.6.5; PII 7: 20 ms; PII 9: 67 ms). The
+    runner sets its own (``ranging.pii`` of the rover config) when it configures the RCM, as
+    on hardware; so this matters only to a client that does not. The thesis settled on 5."""
     rcm_baud: int = 115200
     """RCM UART baud (§1.1 default 115200); a 58-byte RANGE_INFO takes 5 ms at 115200."""
     range_sigma_mm: float = 23.0
@@ -92,7 +94,9 @@ class SimConfig:
     """Anchors that answer; others time out (status 1). None: every anchor of the site."""
     # --- Xsens MTi-3 (protocols §2, thesis 3.2.3)
     imu_rate_hz: int = 100
-    """Rate of the factory output (quaternion + packet counter), a divisor of 100 Hz."""
+    """Rate of the simulated MTi's factory output (quaternion + packet counter), a divisor
+    of 100 Hz. The runner configures its own output and rate (``devices.imu.rate_hz``), as
+    on hardware; so this matters only to a client that does not."""
     imu_baud: int = 115200
     """MTi UART baud (§2.1 default 115200; the thesis ran 19200 at 20 Hz)."""
     yaw_sigma_deg: float = 1.0
@@ -184,6 +188,9 @@ def config_problems(c: SimConfig) -> list[tuple[str, str]]:
         p.append(("range_bias_mm", f"an anchor is listed twice: {ids}"))
     for aid, bias in c.range_bias_mm:
         p += _range(f"range_bias_mm.{aid}", bias, -2000.0, 2000.0, " mm")
+    heard = list(c.anchors_in_range or ())
+    if len(set(heard)) != len(heard):
+        p.append(("anchors_in_range", f"an anchor is listed twice: {heard}"))
     for i, e in enumerate(c.nlos):
         p += _range(f"nlos[{i}].bias_mm", e.bias_mm, 0.0, 5000.0, " mm")
         p += _range(f"nlos[{i}].sigma_mm", e.sigma_mm, 0.0, 2000.0, " mm")

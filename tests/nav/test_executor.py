@@ -277,9 +277,9 @@ def test_step_timeout_faults_and_stops_on_that_update() -> None:
     outs = b.run(limit)
     i = next(k for k, o in enumerate(outs) if o.state is S.FAULT)
     assert not outs[i - 1].command.is_stop and outs[i].command == STOP
-    assert (
-        outs[i].events[0].fault is FaultKind.STEP_TIMEOUT and "timeout" in outs[i].events[0].message
-    )
+    ev = outs[i].events[0]
+    assert ev.fault is FaultKind.STEP_TIMEOUT and "step 1: the forward leg took" in ev.message, ev.message
+    assert f"(timeout {limit:.1f} s)" in ev.message  # the plan's leg number is not the step's
 
 
 def test_a_late_fix_far_past_the_target_is_an_overshoot_fault() -> None:

@@ -174,3 +174,8 @@ def test_numbers_in_exponent_form_are_numbers() -> None:
     cfg = parse_sim_config("range_sigma_mm: 1e1\nyaw_offset_deg: -2.5E1\n", "t.yaml")
     assert (cfg.range_sigma_mm, cfg.yaw_offset_deg) == (10.0, -25.0)
     assert "got str '1e1'" in issues("range_sigma_mm: '1e1'\n")[0][2]  # quoted: text
+
+
+def test_an_anchor_listed_twice_in_range_is_an_issue() -> None:
+    (got,) = issues("seed: 1\nanchors_in_range: [101, 101]\n")
+    assert got[:2] == (2, "anchors_in_range") and "listed twice" in got[2]

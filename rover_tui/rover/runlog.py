@@ -114,8 +114,7 @@ class RunLog:
     """Appends records to one file; ``flush_due(now_s)`` at every control tick."""
 
     def __init__(self, path: str | Path, flush_interval_s: float = FLUSH_INTERVAL_S) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = Path(path)  # its folder must exist: a typo is an error, not a new folder
         _drop_torn_tail(self.path)
         # Unbuffered: the lines are buffered here, as whole lines (see "Crash safety").
         self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT,

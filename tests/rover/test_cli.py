@@ -72,7 +72,9 @@ def test_a_faulted_mission_exits_1_with_the_reason(tmp_path: Path) -> None:
     (["--sim", "--host", "no.such.host.invalid"], "cannot serve on no.such.host.invalid:0: "),
     (["--sim", "--log", "/proc/version"], "/proc/version: cannot write the run log: "),
     (["--sim", "--mission", str(MISSIONS / "zigzag.yaml"), "--log", "PLAIN/run.jsonl"],
-     "PLAIN/run.jsonl: cannot write the run log: PLAIN: "),  # a file where its folder goes
+     "PLAIN/run.jsonl: cannot write the run log: Not a directory (--log)"),  # a file there
+    (["--sim", "--mission", str(MISSIONS / "zigzag.yaml"), "--log", "NODIR/run.jsonl"],
+     "NODIR/run.jsonl: cannot write the run log: No such file or directory (--log)"),
 ])
 def test_bad_input_is_one_clear_line_and_exit_2(tmp_path: Path, args: list[str],
                                                 expect: str) -> None:
@@ -84,12 +86,15 @@ def test_bad_input_is_one_clear_line_and_exit_2(tmp_path: Path, args: list[str],
     (tmp_path / "file").write_text("")
     subst = {"CONFIG": str(tmp_path / "c.yaml"), "BADMISSION": str(tmp_path / "m.yaml"),
              "SIMCFG": str(tmp_path / "s.yaml"), "NOTUTF8": str(tmp_path / "site.yaml"),
-             "PLAIN/run.jsonl": str(tmp_path / "file/run.jsonl")}
-    expect = expect.replace("PLAIN", str(tmp_path / "file"))
+             "PLAIN/run.jsonl": str(tmp_path / "file/run.jsonl"),
+             "NODIR/run.jsonl": str(tmp_path / "typo/run.jsonl")}  # no folder is made
+    expect = expect.replace("PLAIN", str(tmp_path / "file")).replace("NODIR",
+                                                                     str(tmp_path / "typo"))
     p = runner(*[subst.get(a, a) for a in args])
     assert p.returncode == 2, p.stderr
     assert "Traceback" not in p.stderr and expect in p.stderr, p.stderr
     assert p.stderr.startswith("rover-runner: error: ")
+    assert not (tmp_path / "typo").exists()
 
 
 @contextlib.contextmanager

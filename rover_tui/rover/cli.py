@@ -460,6 +460,7 @@ def _sim(args: argparse.Namespace) -> int:
             return _fail("--start is for serving: with --mission the rover starts at the "
                          "mission's start")
         mission = load_mission(args.mission, site)
+        _warn_about_starts(sim, mission, cfg)
         key = _key(args, cfg, required=False)
         speed = None if args.speed is None or math.isinf(args.speed) else args.speed
         return _sim_mission(cfg, site, sim, mission, key, log_path, speed, args)
@@ -475,6 +476,24 @@ def _sim(args: argparse.Namespace) -> int:
     if math.isinf(speed):
         return _fail("--speed max needs --mission: a served rover runs at a paced speed")
     return _sim_serve(cfg, site, sim, key, log_path, speed, args)
+
+
+def _warn_about_starts(sim: Any, mission: Any, cfg: Any) -> None:
+    """A sim config's start far from the mission's: the rover will refuse START (after the
+    operator's retries), which the user most likely did not mean."""
+    from rover_tui.rover.config import executor_params
+
+    a, b = sim.start, mission.start
+    if a is None or b is None:
+        return
+    off_m = math.hypot(a.x_m - b.x_m, a.y_m - b.y_m)
+    limit_m = executor_params(cfg).start_tolerance_m
+    if off_m > limit_m:
+        print(f"{PROG}: warning: the sim config's start ({a.x_m * 100:.0f}, {a.y_m * 100:.0f}) cm "
+              f"is {off_m * 100:.0f} cm from the mission's start ({b.x_m * 100:.0f}, "
+              f"{b.y_m * 100:.0f}) cm: the rover will refuse START (limit "
+              f"{limit_m * 100:.0f} cm); leave the sim config's start out to start there",
+              file=sys.stderr, flush=True)
 
 
 def _build(args: argparse.Namespace, site: Any, sim: Any, cfg: Any, log_path: Path | None,

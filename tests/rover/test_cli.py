@@ -404,3 +404,23 @@ def test_check_says_ready_when_devices_and_motors_are_there(
     assert main(["--config", str(cfg), "--check"]) == 1
     err = capsys.readouterr().err
     assert "motor1 PWM: " in err and "pwmchip4 does not exist (check the PWM overlay" in err
+
+
+def test_a_sim_start_far_from_the_missions_is_warned_about(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from rover_tui.nav.mission import parse_mission
+    from rover_tui.nav.types import Pose2D
+    from rover_tui.rover.cli import _warn_about_starts
+    from rover_tui.rover.config import RoverConfig
+    from rover_tui.sim.config import SimConfig
+
+    m = parse_mission("name: m\nstart: {x_cm: 0, y_cm: 0, heading_deg: 0}\n"
+                      "steps:\n  - forward: 10\n")
+    _warn_about_starts(SimConfig(start=Pose2D(0.5, 0.5, 0.0)), m, RoverConfig())
+    assert capsys.readouterr().err == (
+        "rover-runner: warning: the sim config's start (50, 50) cm is 71 cm from the mission's "
+        "start (0, 0) cm: the rover will refuse START (limit 25 cm); leave the sim config's "
+        "start out to start there\n")
+    for near in (SimConfig(start=Pose2D(0.1, 0.0, 0.0)), SimConfig()):
+        _warn_about_starts(near, m, RoverConfig())
+    assert capsys.readouterr().err == ""

@@ -33,7 +33,7 @@ import numpy as np
 from rover_tui.errors import GeometryError, MissionError
 from rover_tui.link.hostlink import RangeVerdict
 from rover_tui.nav.control import ControlParams
-from rover_tui.nav.ekf import EkfParams, RangeEkf, RangeInnovation
+from rover_tui.nav.ekf import ENGINES, EkfParams, RangeEkf, RangeInnovation
 from rover_tui.nav.ekf import Reason as EkfReason
 from rover_tui.nav.executor import (
     CommandResult,
@@ -49,7 +49,7 @@ from rover_tui.nav.ranging import POLICIES, RangeAssessment, RangeReading, asses
 from rover_tui.nav.site import Anchor, Site
 from rover_tui.nav.trilateration import LocateResult, SiteLocator
 from rover_tui.nav.types import STOP, Estimate, OperatorCommand, Pose2D, RunState, WheelCommand
-from rover_tui.rover.config import kwargs
+from rover_tui.rover.config import FILTER_KINDS, kwargs
 from rover_tui.rover.runlog import RAW_FIELDS, RunLog
 
 if TYPE_CHECKING:
@@ -103,9 +103,14 @@ class NavSettings:
         def pairs(key: str) -> tuple[tuple[str, float], ...]:
             return tuple((str(k), v) for k, v in d[key])
 
-        return cls(site, d["filter_kind"], d["policy"], pairs("filter_params"),
+        kind, engine = d["filter_kind"], d.get("filter_engine", "filterpy")
+        if kind not in FILTER_KINDS:  # else it would silently be replayed with the EKF
+            raise ValueError(f"filter_kind {kind!r} is not one of {', '.join(FILTER_KINDS)}")
+        if engine not in ENGINES:
+            raise ValueError(f"filter_engine {engine!r} is not one of {', '.join(ENGINES)}")
+        return cls(site, kind, d["policy"], pairs("filter_params"),
                    pairs("control"), pairs("executor"), d["init_window_s"],
-                   d["max_suspect_fixes"], d.get("filter_engine", "filterpy"))
+                   d["max_suspect_fixes"], engine)
 
 
 @dataclass(frozen=True, slots=True)

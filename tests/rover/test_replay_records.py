@@ -292,6 +292,10 @@ def test_a_device_record_is_an_input_with_checked_fields(
 @pytest.mark.parametrize("edit, expect", [
     (lambda hdr: hdr.pop("nav"), "field 'nav' is missing"),
     (lambda hdr: hdr["nav"].__setitem__("site", "lab"), "a field has the wrong type"),
+    (lambda hdr: hdr["nav"].__setitem__("filter_kind", "zzz"),
+     "filter_kind 'zzz' is not one of ekf, thesis"),
+    (lambda hdr: hdr["nav"].__setitem__("filter_engine", "gpu"),
+     "filter_engine 'gpu' is not one of"),
 ])
 def test_an_unusable_header_says_which_field(straight_log: Path, tmp_path: Path,
                                              edit: Callable[[Record], object],

@@ -25,10 +25,11 @@ from rover_tui.config import THEMES, Settings
 from rover_tui.errors import ConfigError
 from rover_tui.host.autostart import AutoStart
 from rover_tui.host.drafts import DraftStore
+from rover_tui.host.mission_check import not_uploadable
 from rover_tui.host.operator import OperatorLink, build_operator_link
 from rover_tui.host.replay import LogFormatError, LogPlayer, export_csv, read_log
 from rover_tui.host.session import ActionRefused, HostSession
-from rover_tui.host.view import RoverView, UploadPhase
+from rover_tui.host.view import RoverView
 from rover_tui.messages import LinkData, PortState
 from rover_tui.nav.mission import Mission, load_mission
 from rover_tui.nav.site import Site
@@ -51,22 +52,13 @@ _CONFIRM = {
                                      "resumed, only started again."), "Abort"),
     "reset": ("Reset the rover?", ("This clears a latched e-stop or fault. Make sure the "
                                    "rover and the people around it are safe."), "Reset"),
+    "quit": ("Quit while a mission is running?", (
+        "The rover carries on without this link: once it notices the link is lost it does "
+        "what its safety.on_link_lost setting says, continue (the default: it drives the "
+        "mission unsupervised) or pause. Pause (p), abort (a) or e-stop (f12) it first "
+        "to be safe."), "Quit anyway"),
 }
 LinkFactory = Callable[["RoverApp"], OperatorLink]
-
-
-def _upload_status(view: RoverView) -> UploadStatus:
-    u = view.upload
-    if u.phase is UploadPhase.UPLOADING:
-        return UploadStatus.uploading(min(u.chunks_acked, u.chunk_count), max(u.chunk_count, 1),
-                                      u.plan_id)
-    if u.phase is UploadPhase.ACCEPTED and u.plan_id is not None:
-        return UploadStatus.accepted(u.plan_id)
-    if u.phase is UploadPhase.REFUSED:
-        return UploadStatus.refused(u.reason or "refused", u.plan_id)
-    if u.phase is UploadPhase.FAILED:
-        return UploadStatus.failed(u.reason or "failed", u.plan_id)
-    return UploadStatus.idle()
 
 
 class RoverApp(App[None]):
@@ -98,6 +90,8 @@ class RoverApp(App[None]):
         self.link: OperatorLink | None = None
         self.player: LogPlayer | None = None
         self.mission: Mission | None = None
+        self._not_uploadable: str | None = None  # why the editor's mission is not uploaded
+        self._asking_quit = False
         self.autostart: AutoStart | None = None
         self.view: RoverView | None = None
         self.first_live_frame_s: float | None = None
@@ -185,7 +179,7 @@ class RoverApp(App[None]):
     def _sync_screens(self, view: RoverView) -> None:
         """Screens mounted late (or long ago) catch up with the site and the upload."""
         mission = self.get_screen("mission")
-        status = _upload_status(view)
+        status = UploadStatus.of_upload(view.upload)
         if isinstance(mission, MissionScreen) and mission.is_mounted and (
                 self._shown.get("upload") != status):
             self._shown["upload"] = status
@@ -224,16 +218,33 @@ class RoverApp(App[None]):
                 return True
         return True
 
+    async def action_quit(self) -> None:
+        """ctrl+q: at once, unless the rover is running a mission (then confirmed)."""
+        if self.link is not None and self.link.view(self._clock()).mission_under_way:
+            if not self._asking_quit:
+                self._asking_quit = True
+                question, detail, yes = _CONFIRM["quit"]
+                self.push_screen(ConfirmDialog(question, detail, yes_label=yes), self._quit)
+            return
+        self.exit()
+
+    def _quit(self, ok: bool | None) -> None:
+        self._asking_quit = False
+        if ok:
+            self.exit()
+
     def action_toggle_theme(self) -> None:
         self.theme = THEMES["light"] if self.theme == THEMES["dark"] else THEMES["dark"]
 
     def on_mission_screen_mission_changed(self, message: MissionScreen.MissionChanged) -> None:
-        if message.mission is not None:
-            self.mission = message.mission
+        # Every upload key sends the editor's mission, so an invalid editor blocks them all.
+        self.mission = message.mission
+        self._not_uploadable = (None if message.mission is not None
+                                else not_uploadable(message.issues))
 
     def on_mission_screen_upload_requested(self, message: MissionScreen.UploadRequested,
                                            ) -> None:
-        self.mission = message.mission
+        self.mission, self._not_uploadable = message.mission, None
         self.operate("upload")
 
     def on_site_screen_site_changed(self, message: SiteScreen.SiteChanged) -> None:
@@ -261,6 +272,8 @@ class RoverApp(App[None]):
             return
         now = self._clock()
         try:
+            if action == "upload" and self._not_uploadable is not None:
+                raise ActionRefused(f"upload: {self._not_uploadable}")
             self.link.act(lambda s: s.perform(action, now, mission=self.mission), now)
         except ActionRefused as exc:
             self.notify(str(exc), title=action.capitalize(), severity="warning")

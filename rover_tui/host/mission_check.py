@@ -24,8 +24,8 @@ from rover_tui.nav.mission import (
 from rover_tui.nav.site import Site
 from rover_tui.nav.types import Pose2D
 
-__all__ = ["ORIGIN", "check_mission_text", "new_mission_text", "plan_differs", "plan_for",
-           "verdict_text"]
+__all__ = ["ORIGIN", "check_mission_text", "new_mission_text", "not_uploadable", "plan_differs",
+           "plan_for", "verdict_text"]
 
 ORIGIN = Pose2D(0.0, 0.0, 0.0)
 """Where a mission without a start is drawn from: the site origin, facing +x."""
@@ -75,3 +75,11 @@ def verdict_text(current: Mission | None, plan: Plan | None, issues: tuple[Issue
         return f"✔ valid: {m.name} · {len(m.steps)} steps · {plan.total_distance_m:.2f} m"
     n = len(issues)
     return f"✖ {n} issue{'s' if n != 1 else ''}: not uploadable"
+
+
+def not_uploadable(issues: tuple[Issue, ...]) -> str:
+    """Why the editor's mission is not uploaded, for every upload key (f5, Live's u, the
+    palette): how many issues block it, and the first one."""
+    n = len(issues)
+    first = f": {issues[0]}" if issues else ""
+    return f"the mission has {n} issue{'s' if n != 1 else ''}{first}"

@@ -382,6 +382,11 @@ class RoverView:
     def can_command(self) -> bool:
         return self.link.ready and not self.read_only
 
+    @property
+    def mission_under_way(self) -> bool:
+        """The rover is running (or pausing) a mission: leaving it unwatched is not safe."""
+        return self.state in (RunState.RUNNING, RunState.PAUSED)
+
     def alarm(self, kind: AlarmKind) -> Alarm | None:
         return next((a for a in self.alarms if a.kind is kind), None)
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import select
 import threading
 import time
@@ -79,6 +80,42 @@ class LinkState(Enum):
 _IO_ERRORS: tuple[type[Exception], ...] = (serial.SerialException, OSError, ValueError)
 # io.UnsupportedOperation is what io.RawIOBase.fileno() raises for ports without one.
 _NO_FILENO: tuple[type[Exception], ...] = (AttributeError, io.UnsupportedOperation, *_IO_ERRORS)
+# pyserial wraps the OS's error in a message that names the port or the operation again
+# ("Could not open port socket://h:p: [Errno 111] Connection refused", "read failed:
+# socket disconnected" inside another "read failed: "); io_reason() drops these wrappers.
+_WRAPPER = re.compile(r"^(?:read failed|write failed|could not open port .*?): ", re.IGNORECASE)
+_ERRNO = re.compile(r"^\[Errno (-?\d+)\] (.*)$", re.DOTALL)
+_LOCK = re.compile(r"^could not exclusively lock port .*?: ", re.IGNORECASE)
+
+
+def io_reason(exc: BaseException) -> str:
+    """Why an I/O call failed, said once: the OS's words and errno, without pyserial's
+    wrappers that repeat the URL and the operation (the caller names both).
+
+    ``Could not open port socket://h:p: [Errno 111] Connection refused`` becomes
+    ``Connection refused (errno 111)``; ``read failed: socket disconnected`` (pyserial's
+    own prefix) becomes ``socket disconnected``. Messages that are not such wrappers
+    (``Could not configure port: ...``) are kept whole.
+    """
+    err: BaseException = exc
+    for _ in range(4):  # pyserial nests at most twice; the bound guards a cycle
+        inner = err.__cause__ or err.__context__
+        # str() of SerialException(errno, text) is "[Errno N] text": match the text.
+        text = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        if not (isinstance(inner, OSError) and _WRAPPER.match(text)):
+            break
+        err = inner
+    code = err.errno if isinstance(err, OSError) else None
+    text = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+    while (stripped := _WRAPPER.sub("", text, count=1)) != text:
+        text = stripped
+    if (m := _ERRNO.match(text)) is not None:
+        code, text = int(m.group(1)), m.group(2)
+    text = _LOCK.sub("could not exclusively lock it: ", text, count=1)
+    if isinstance(code, int):
+        text = text.replace(f": [Errno {code}] ", ": ")
+        return f"{text} (errno {code})"
+    return text or type(err).__name__
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,7 +170,7 @@ def open_port(
             exclusive=True,
         )
     except _IO_ERRORS as exc:
-        raise TransportError(f"cannot open {url!r} at {baudrate} baud: {exc}") from exc
+        raise TransportError(f"cannot open {url}: {io_reason(exc)}") from exc
     return port
 
 
@@ -155,7 +192,7 @@ def read_available(port: Port, max_bytes: int = DEFAULT_CHUNK) -> bytes:
     try:
         return bytes(port.read(max_bytes))
     except _IO_ERRORS as exc:
-        raise TransportError(f"read failed: {exc}") from exc
+        raise TransportError(f"read failed: {io_reason(exc)}") from exc
 
 
 def _close_quietly(port: Port) -> None:
@@ -267,7 +304,7 @@ class SerialLink:
             except serial.SerialTimeoutException:
                 return False  # stalled, not necessarily gone: the reader will tell
             except _IO_ERRORS as exc:
-                self._write_failure = f"write failed: {exc}"
+                self._write_failure = f"write failed: {io_reason(exc)}"
                 self._wake()
                 return False
             self.bytes_written += len(data)
@@ -385,7 +422,7 @@ class SerialLink:
                     if waiting:
                         data += bytes(port.read(min(waiting, self.chunk_size)))
             except _IO_ERRORS as exc:
-                return f"read failed: {exc}"
+                return f"read failed: {io_reason(exc)}"
             self.bytes_read += len(data)
             t_s = self._clock()
             try:
@@ -485,7 +522,7 @@ class PolledLink:
         except serial.SerialTimeoutException:
             return False
         except _IO_ERRORS as exc:
-            self._lose(f"write failed: {exc}")
+            self._lose(f"write failed: {io_reason(exc)}")
             return False
         return True
 

@@ -6,7 +6,7 @@ Mounting (for the app)::
     app.push_screen(screen)        # or install it as a named / mode screen
 
     # messages it posts (they bubble to the app):
-    #   MissionScreen.MissionChanged(mission | None)   the valid mission changed
+    #   MissionScreen.MissionChanged(mission | None, issues)   the valid mission changed
     #   MissionScreen.UploadRequested(mission, yaml_text)  operator asked to upload
     # what the app calls:
     screen.show_upload_status(UploadStatus.uploading(3, 8))   # ... accepted / refused / failed
@@ -47,6 +47,7 @@ from rover_tui.host.formatting import step_kind
 from rover_tui.host.mission_check import (
     check_mission_text,
     new_mission_text,
+    not_uploadable,
     plan_differs,
     plan_for,
     verdict_text,
@@ -121,9 +122,11 @@ class MissionScreen(MissionFileActions, EstopFirst[None]):
     @dataclass
     class MissionChanged(Message):
         """The valid mission changed: the mission Upload would send now, or None while
-        the YAML has issues. Posted once after mounting, then on every change."""
+        the YAML has issues (then ``issues`` lists them). Posted once after mounting,
+        then whenever the mission or its issues change."""
 
         mission: Mission | None
+        issues: tuple[Issue, ...] = ()
 
     def __init__(
         self,
@@ -169,7 +172,8 @@ class MissionScreen(MissionFileActions, EstopFirst[None]):
         self._current: Mission | None = None  # valid now (None while the YAML has issues)
         self._plan: Plan | None = None
         self._issues: tuple[Issue, ...] = ()
-        self._posted: tuple[Mission | None] | None = None  # last MissionChanged payload
+        # The last MissionChanged payload: (mission, issues).
+        self._posted: tuple[Mission | None, tuple[Issue, ...]] | None = None
         self._upload_status = UploadStatus.idle()
         self._validate_timer: Timer | None = None
         self._autosave_timer: Timer | None = None
@@ -202,6 +206,11 @@ class MissionScreen(MissionFileActions, EstopFirst[None]):
         if self._open_error is not None:
             self.notify(str(self._open_error), title="Cannot open the mission", severity="error")
         self.call_after_refresh(self._offer_draft)
+
+    def on_screen_suspend(self) -> None:
+        # Leaving the screen: what was typed within the validation pause is checked now,
+        # so an upload from another screen never sends a mission the editor has left.
+        self._revalidate()
 
     def on_unmount(self) -> None:
         if self._autosave_timer is not None:
@@ -304,9 +313,9 @@ class MissionScreen(MissionFileActions, EstopFirst[None]):
             self._mission = current
             self._plan = plan_for(current)
         self._render_state(select)
-        if self._posted is None or self._posted[0] != current:
-            self._posted = (current,)
-            self.post_message(self.MissionChanged(current))
+        if self._posted is None or self._posted != (current, self._issues):
+            self._posted = (current, self._issues)
+            self.post_message(self.MissionChanged(current, self._issues))
 
     def _render_state(self, select: int | None = None) -> None:
         steps = self.query_one("#steps", StepList)
@@ -493,13 +502,10 @@ class MissionScreen(MissionFileActions, EstopFirst[None]):
         self._revalidate()  # never upload what the typing pause has not checked yet
         mission = self._current
         if mission is None:
-            n = len(self._issues)
-            first = f": {self._issues[0]}" if self._issues else ""
-            self.notify(
-                f"Not uploaded: the mission has {n} issue{'s' if n != 1 else ''}{first}",
-                title="Upload",
-                severity="error",
-            )
+            reason = not_uploadable(self._issues)
+            self.notify(f"Not uploaded: {reason}", title="Upload", severity="error")
+            # Also on the bar, where a refused upload is shown (the toast goes away).
+            self.show_upload_status(UploadStatus.failed(reason))
             return
         if self._upload_status.busy:
             self.notify("An upload is already in progress.", title="Upload", severity="warning")

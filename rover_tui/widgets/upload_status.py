@@ -16,6 +16,7 @@ from textual.reactive import reactive
 from textual.widgets import Static
 
 from rover_tui.errors import RoverError
+from rover_tui.host.view import UploadPhase, UploadView
 
 __all__ = ["UploadState", "UploadStatus", "UploadStatusBar", "UploadStatusError"]
 
@@ -80,6 +81,20 @@ class UploadStatus:
     @classmethod
     def failed(cls, reason: str, plan_id: int | None = None) -> UploadStatus:
         return cls(UploadState.FAILED, plan_id=plan_id, reason=reason)
+
+    @classmethod
+    def of_upload(cls, u: UploadView) -> UploadStatus:
+        """The bar's value for the session's upload (``RoverView.upload``)."""
+        if u.phase is UploadPhase.UPLOADING:
+            return cls.uploading(min(u.chunks_acked, u.chunk_count), max(u.chunk_count, 1),
+                                 u.plan_id)
+        if u.phase is UploadPhase.ACCEPTED and u.plan_id is not None:
+            return cls.accepted(u.plan_id)
+        if u.phase is UploadPhase.REFUSED:
+            return cls.refused(u.reason or "refused", u.plan_id)
+        if u.phase is UploadPhase.FAILED:
+            return cls.failed(u.reason or "failed", u.plan_id)
+        return cls.idle()
 
     @property
     def busy(self) -> bool:

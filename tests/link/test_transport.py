@@ -26,6 +26,7 @@ from rover_tui.link.transport import (
     PolledLink,
     Port,
     SerialLink,
+    io_reason,
     open_port,
     port_fileno,
     read_available,
@@ -252,7 +253,64 @@ def test_open_port_loop_is_8n1_without_flow_control_and_non_blocking() -> None:
 def test_open_port_errors_name_the_url(url: str) -> None:
     with pytest.raises(TransportError, match="cannot open") as info:
         open_port(url)
-    assert repr(url) in str(info.value)
+    assert str(info.value).startswith(f"cannot open {url}: ")
+
+
+def test_open_errors_say_the_reason_once() -> None:
+    """pyserial repeats the URL and the errno ("Could not open port socket://...: [Errno
+    111] ..."); the message names the URL once and puts the OS's reason right after it."""
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        url = f"socket://127.0.0.1:{s.getsockname()[1]}"
+    with pytest.raises(TransportError) as info:
+        open_port(url)
+    assert str(info.value) == f"cannot open {url}: Connection refused (errno 111)"
+    assert isinstance(info.value.__cause__, SerialException)  # the runner reads its errno
+    with pytest.raises(TransportError) as info:
+        open_port("/nonexistent/ttyUSB9")
+    assert str(info.value) == ("cannot open /nonexistent/ttyUSB9: No such file or directory "
+                               "(errno 2)")
+    assert getattr(info.value.__cause__, "errno", None) == 2
+
+
+def _raised(outer: str, inner: OSError) -> SerialException:
+    """``SerialException(outer)`` raised while handling ``inner``, as pyserial does."""
+    try:
+        try:
+            raise inner
+        except OSError:
+            raise SerialException(outer)  # implicit chaining, as pyserial raises it
+    except SerialException as exc:
+        return exc
+
+
+IO_REASONS = [
+    (_raised("Could not open port socket://h:1: [Errno 111] Connection refused",
+             ConnectionRefusedError(111, "Connection refused")), "Connection refused (errno 111)"),
+    (_raised("read failed: socket disconnected", SerialException("socket disconnected")),
+     "socket disconnected"),
+    (_raised("read failed: [Errno 104] Connection reset by peer",
+             ConnectionResetError(104, "Connection reset by peer")),
+     "Connection reset by peer (errno 104)"),
+    (SerialException(2, "could not open port /x: [Errno 2] No such file or directory: '/x'"),
+     "No such file or directory: '/x' (errno 2)"),
+    (SerialException(11, "Could not exclusively lock port /dev/pts/3: [Errno 11] Resource "
+                         "temporarily unavailable"),
+     "could not exclusively lock it: Resource temporarily unavailable (errno 11)"),
+    (OSError(5, "Input/output error"), "Input/output error (errno 5)"),
+    (SerialException("write failed: [Errno 5] Input/output error"),
+     "Input/output error (errno 5)"),
+    (SerialException("Could not configure port: (22, 'Invalid argument')"),
+     "Could not configure port: (22, 'Invalid argument')"),
+    (SerialException("device reports readiness to read but returned no data"),
+     "device reports readiness to read but returned no data"),
+    (ValueError("not a valid port number"), "not a valid port number"),
+]
+
+
+@pytest.mark.parametrize(("exc", "reason"), IO_REASONS)
+def test_io_reason_drops_pyserials_repetitions(exc: BaseException, reason: str) -> None:
+    assert io_reason(exc) == reason
 
 
 def test_open_port_on_a_pty_and_a_socket_has_a_fileno(
@@ -275,7 +333,8 @@ def test_a_device_another_program_holds_open_is_refused(ptys: list[PtyPeer]) -> 
     try:
         with pytest.raises(TransportError, match="exclusively lock") as info:
             open_port(peer.path)  # a second runner beside the service
-        assert repr(peer.path) in str(info.value)
+        assert str(info.value).startswith(f"cannot open {peer.path}: could not exclusively "
+                                          "lock it: ")
     finally:
         first.close()
     open_port(peer.path).close()  # free again once the first has closed it
@@ -365,6 +424,11 @@ def test_socket_round_trip_and_server_dropping_the_client(
     rec.wait_data(3004)
     server.drop_clients()
     rec.wait_state(LinkState.LOST)
+    lost = next(detail for state, detail in rec.states if state is LinkState.LOST)
+    # Said once (pyserial's own "read failed: " used to appear twice).
+    assert lost.startswith(("read failed: socket disconnected; retry",
+                            "read failed: Connection reset by peer (errno 104); retry",
+                            "end of stream; retry")), lost
     rec.wait_state(LinkState.OPEN, 2)  # the server still listens: back at once
     server.wait_accepted(2)
     assert link.opens == 2

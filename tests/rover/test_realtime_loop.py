@@ -401,7 +401,7 @@ def test_a_port_is_reported_once_per_change_not_per_retry(tmp_path: Path, device
     assert reports == [
         f"rcm {url}: cannot open (No such file or directory); {retrying}",
         f"rcm {url}: open",
-        f"rcm {url}: lost (read failed: [Errno 5] Input/output error); {retrying}",
+        f"rcm {url}: lost (read failed: Input/output error (errno 5)); {retrying}",
     ]
     events = [(r["code"], r["text"]) for r in read_log(tmp_path / "run.jsonl").of_kind("ev")]
     ports = [text for code, text in events if code == "RCM.PORT"]

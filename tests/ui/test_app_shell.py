@@ -4,27 +4,33 @@ the theme, the palette, the e-stop before any rover is heard. The link is ``loop
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 from textual.command import CommandPalette
+from textual.widgets import Label
 
 from rover_tui.app import RoverApp
 from rover_tui.commands import OperatorCommands, commands_for
 from rover_tui.host.connection import Connection
 from rover_tui.host.operator import OperatorLink
 from rover_tui.host.session import HostSession
-from rover_tui.host.view import AlarmKind, EstopStatus
+from rover_tui.host.view import AlarmKind, EstopStatus, RoverView
 from rover_tui.link.transport import LinkState
 from rover_tui.messages import LinkData, PortState
+from rover_tui.nav.mission import Mission
+from rover_tui.nav.types import RunState
 from rover_tui.screens.live import LiveScreen
 from rover_tui.screens.logs import LogsScreen
 from rover_tui.screens.mission import MissionScreen
 from rover_tui.screens.site import SiteScreen
 from rover_tui.widgets.banner import StatusBanner
 from rover_tui.widgets.file_dialogs import ConfirmDialog
-from rover_tui.widgets.upload_status import UploadState, UploadStatusBar
+from rover_tui.widgets.upload_status import UploadState, UploadStatus, UploadStatusBar
+from rover_tui.widgets.yaml_editor import YamlEditor
 from tests.host.fake_rover import KEY
 from tests.ui.snapshot_apps.app_support import make_app, wait_until
 
@@ -131,3 +137,160 @@ async def test_mission_from_the_settings_is_the_one_live_uploads(
         await pilot.pause()
         assert app.mission is not None and app.mission.name == "square-1m"
         assert app.first_live_frame_s is None  # no telemetry: no live frame yet
+
+
+# ---------------------------------------------------------------------------- upload gate
+
+class RecordingSession(HostSession):
+    """A silent session that records what each operator action was asked to send."""
+
+    def __init__(self) -> None:
+        super().__init__(KEY, start_s=time.monotonic(), url="loop://")
+        self.performed: list[tuple[str, Mission | None]] = []
+
+    def perform(self, action: str, now_s: float, *, mission: Mission | None = None) -> None:
+        self.performed.append((action, mission))
+        super().perform(action, now_s, mission=mission)  # refused: no rover really heard
+
+
+class ScriptedLink(OperatorLink):
+    """A silent link whose view says a rover is heard (the Live keys are enabled) and
+    reports ``state``: the view is what the screens and the app decide on."""
+
+    state: RunState | None = RunState.IDLE
+
+    def view(self, now_s: float) -> RoverView:
+        view = super().view(now_s)
+        return dataclasses.replace(view, state=self.state,
+                                   link=dataclasses.replace(view.link, ready=True))
+
+
+def scripted(state: RunState | None = RunState.IDLE) -> Callable[[RoverApp], OperatorLink]:
+    def factory(app: RoverApp) -> OperatorLink:
+        link = ScriptedLink(RecordingSession(), lambda url: Connection(
+            url, on_bytes=lambda d, t: app.post_message(LinkData(d, t)),
+            on_state=lambda s, det, t: app.post_message(PortState(s, det, t))), url="loop://")
+        link.state = state
+        return link
+    return factory
+
+
+def performed(app: RoverApp) -> list[tuple[str, str | None]]:
+    session = app.session
+    assert isinstance(session, RecordingSession)
+    return [(action, m.name if m is not None else None) for action, m in session.performed]
+
+
+BAD_FIELD = ("name: badf\nsteps:\n  - forward: 100\n  - turn: 90\n  - forwrd: 50\n"
+             "  - forward: -20\n")
+
+
+async def test_live_upload_refuses_the_editors_invalid_mission(tmp_path: Path) -> None:
+    """QA: square-1m loaded, then a file with errors in the editor: Live's u (and the
+    palette) sent the old square-1m. Now every upload key refuses, with f5's reason."""
+    app = make_app(tmp_path, key=KEY, link_factory=scripted())
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("1")
+        mission = app.screen
+        assert isinstance(mission, MissionScreen)
+        mission.set_yaml(BAD_FIELD)
+        await wait_until(pilot, lambda: mission.current_mission is None, "the issues")
+        await pilot.press("f5")
+        await pilot.pause()
+        f5_reason = mission.upload_status.reason
+        assert f5_reason.startswith("the mission has 2 issues: ")
+        await pilot.press("2")
+        await wait_until(pilot, lambda: isinstance(app.screen, LiveScreen), "the Live screen")
+        await pilot.pause(0.2)  # a rendered view enables the keys
+        for press in (lambda: pilot.press("u"), lambda: pilot.press("ctrl+p", *"upload",
+                                                                      "enter")):
+            app.clear_notifications()
+            await press()
+            await wait_until(pilot, lambda: len(app._notifications) > 0, "the refusal")
+            assert performed(app) == [], "nothing is sent for an editor with issues"
+            assert [n.message for n in app._notifications] == [f"upload: {f5_reason}"]
+        assert app.mission is None
+        assert mission.upload_status == UploadStatus.failed(f"upload: {f5_reason}")
+
+
+async def test_an_error_typed_just_before_leaving_the_editor_blocks_live_upload(
+        tmp_path: Path) -> None:
+    """Leaving the Mission screen validates at once: no typing pause in which Live's u
+    would still send the mission the editor had before."""
+    app = make_app(tmp_path, key=KEY, link_factory=scripted())
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("1")
+        mission = app.screen
+        assert isinstance(mission, MissionScreen)
+        await pilot.pause(0.2)
+        mission._validate_delay_s = 60.0  # the typing pause now outlasts the test
+        editor = mission.query_one("#yaml", YamlEditor)
+        editor.focus()
+        editor.move_cursor((0, 0))
+        await pilot.press("-", "tab", "2")  # a stray "-": the document is a list now
+        await pilot.pause(0.2)
+        assert mission.current_mission is None, "validated on leaving, not after the pause"
+        await pilot.press("u")
+        await pilot.pause()
+        assert performed(app) == []
+        assert any("upload: the mission has" in n.message for n in app._notifications)
+
+
+async def test_live_upload_sends_the_editors_valid_mission(tmp_path: Path) -> None:
+    app = make_app(tmp_path, key=KEY, link_factory=scripted())
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("1")
+        mission = app.screen
+        assert isinstance(mission, MissionScreen)
+        mission.set_yaml(BAD_FIELD)
+        await wait_until(pilot, lambda: mission.current_mission is None, "the issues")
+        mission.set_yaml(BAD_FIELD.replace("forwrd", "forward").replace("-20", "20"))
+        await wait_until(pilot, lambda: mission.current_mission is not None, "a fix")
+        await pilot.press("2")
+        await pilot.pause(0.2)
+        await pilot.press("u")
+        await wait_until(pilot, lambda: performed(app) != [], "the upload")
+        assert performed(app) == [("upload", "badf")]
+
+
+# ---------------------------------------------------------------------------- quitting
+
+@pytest.mark.parametrize("state", [RunState.RUNNING, RunState.PAUSED])
+async def test_quit_while_a_mission_is_under_way_asks_first(tmp_path: Path,
+                                                          state: RunState) -> None:
+    app = make_app(tmp_path, key=KEY, link_factory=scripted(state))
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        await pilot.press("ctrl+q")
+        await pilot.pause()
+        dialog = app.screen
+        assert isinstance(dialog, ConfirmDialog) and app.is_running
+        text = " ".join(str(label.render()) for label in dialog.query(Label))
+        assert "mission is running" in text and "safety.on_link_lost" in text
+        assert "continue" in text and "pause" in text
+        assert app.focused is dialog.query_one("#no"), "the safe answer has the focus"
+        depth = len(app.screen_stack)
+        await pilot.press("ctrl+q")  # a second ctrl+q is no answer: still one dialog
+        await pilot.pause()
+        assert app.screen is dialog and len(app.screen_stack) == depth
+        await pilot.press("enter")  # the focused button: stay
+        await pilot.pause()
+        assert isinstance(app.screen, LiveScreen) and app.is_running
+        await pilot.press("ctrl+q")
+        await pilot.pause()
+        assert isinstance(app.screen, ConfirmDialog)
+        await pilot.click("#yes")
+        await pilot.pause()
+        assert not app.is_running
+
+
+@pytest.mark.parametrize("state", [None, RunState.IDLE, RunState.LOADED, RunState.COMPLETED,
+                                   RunState.ESTOPPED])
+async def test_quit_without_a_mission_under_way_is_immediate(tmp_path: Path,
+                                                            state: RunState | None) -> None:
+    app = make_app(tmp_path, key=KEY, link_factory=scripted(state))
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        await pilot.press("ctrl+q")
+        await pilot.pause()
+        assert not app.is_running

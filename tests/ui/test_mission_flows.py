@@ -504,6 +504,25 @@ async def test_upload_posts_the_valid_mission_only(missions: Path) -> None:
         )
 
 
+async def test_upload_of_an_invalid_mission_says_why_on_the_status_bar(missions: Path) -> None:
+    """QA: f5 on a mission with issues showed nothing that stays (the toast goes away, and
+    there is none in a headless run): the upload bar says it was not uploaded, and why."""
+    (missions / "bad.yaml").write_text("name: b\nsteps:\n  - forwrd: 50\n  - forward: -20\n")
+    app = make_app(missions, "bad.yaml")
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        screen = screen_of(pilot)
+        bar = screen.query_one("#upload-status", UploadStatusBar)
+        assert screen.current_mission is None and bar.has_class("-idle")
+        await pilot.press("f5")
+        await pilot.pause()
+        assert app.uploads == []
+        reason = screen.upload_status.reason
+        assert reason.startswith("the mission has 2 issues: bad.yaml, line 3")
+        assert bar.has_class("-failed") and reason[:40] in str(bar.render())
+        assert ("error", "Upload", f"Not uploaded: {reason}") in app.notes
+
+
 async def test_upload_status_is_shown_and_a_second_upload_waits(missions: Path) -> None:
     app = make_app(missions)
     async with app.run_test(size=(120, 40)) as pilot:

@@ -17,6 +17,8 @@ again. ``open()`` on an unplugged port raises, as reopening a missing /dev node 
 
 from __future__ import annotations
 
+import errno
+
 import serial
 
 from rover_tui.sim.clock import VirtualClock
@@ -110,9 +112,9 @@ class SimPort:
 
     def open(self) -> None:
         if not self._plugged:
-            raise serial.SerialException(
-                f"[Errno 2] could not open port {self.port}: No such file or directory"
-            )
+            raise serial.SerialException(  # as pyserial says it for a missing device
+                errno.ENOENT,
+                f"could not open port {self.port}: [Errno 2] No such file or directory")
         self._open = True
         self.live = True
         self._drop()

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 from rover_tui.errors import TransportError
+from rover_tui.link.transport import io_reason
 from rover_tui.nav.site import DEFAULT_SITE, Site
 from rover_tui.nav.types import Pose2D
 from rover_tui.sim.clock import VirtualClock
@@ -89,8 +90,10 @@ class SimRig:
         try:
             port = self.port(url)
             port.open()
-        except (KeyError, OSError) as exc:
-            raise TransportError(f"cannot open {url!r} at {baudrate} baud: {exc}") from exc
+        except KeyError as exc:
+            raise TransportError(f"cannot open {url}: {exc.args[0]}") from exc
+        except OSError as exc:  # as link.transport.open_port says it for a real device
+            raise TransportError(f"cannot open {url}: {io_reason(exc)}") from exc
         port.timeout, port.write_timeout = timeout, write_timeout
         return port
 

@@ -164,8 +164,16 @@ def test_open_port_serves_link_transport_polled_link() -> None:
         rig.advance_to(t)
     assert link.state is LinkState.OPEN and rig.now_s > 1.2
     assert states.count(LinkState.OPEN) == 2
-    with pytest.raises(TransportError):
+    with pytest.raises(TransportError, match="^cannot open sim://gps: no simulated port"):
         rig.open_port("sim://gps")
+
+
+def test_an_unplugged_port_says_why_once_as_a_real_device_does() -> None:
+    rig = SimRig(SimConfig())
+    rig.ports["imu"].unplug()
+    with pytest.raises(TransportError) as exc:
+        rig.open_port("sim://imu")
+    assert str(exc.value) == "cannot open sim://imu: No such file or directory (errno 2)"
 
 
 def test_rig_checks_the_config_against_the_site() -> None:

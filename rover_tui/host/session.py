@@ -428,8 +428,9 @@ class HostSession:
             self._estop = EstopStatus.NONE
 
     def _on_failed(self, ev: CommandFailed, now_s: float) -> None:
-        self._book.on_failed(ev, now_s)
-        if ev.request_id == self._estop_request:
+        estop = ev.request_id == self._estop_request
+        self._book.on_failed(ev, now_s, retried=estop and self._estop is EstopStatus.REQUESTED)
+        if estop:
             self._estop_request = None  # poll() sends a fresh ESTOP request
 
     def _on_rebooted(self, now_s: float) -> None:

@@ -73,11 +73,14 @@ class RequestBook:
         self.last_command = CommandResult(ev.request_id, name, status, text, True, now_s)
         self._log(now_s, EventSource.LINK, level, f"{name}.ACK", f"{name} {text}")
 
-    def on_failed(self, ev: CommandFailed, now_s: float) -> None:
+    def on_failed(self, ev: CommandFailed, now_s: float, *, retried: bool = False) -> None:
+        """``retried``: the session sends the command again (an e-stop, until acked), so
+        whether this attempt happened does not matter."""
         name = self._requests.pop(ev.request_id,
                                   ev.command.name if ev.command is not None else ev.kind)
         known = ev.outcome_known
         text = f"no answer ({ev.reason.name})" + (
+            ": sending it again until the rover acks it" if retried else
             "" if known else ": it may or may not have happened - check the telemetry")
         self.last_command = CommandResult(ev.request_id, name, CommandStatus.FAILED, text,
                                           known, now_s)

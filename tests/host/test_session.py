@@ -153,7 +153,8 @@ def test_estop_is_resent_until_acknowledged_across_a_long_outage() -> None:
     w.run(7.0)
     v = w.host.view(w.now_s)
     assert v.estop is EstopStatus.REQUESTED
-    assert any(e.code == "ESTOP.FAIL" for e in v.events)  # the first request timed out
+    fails = [e.text for e in v.events if e.code == "ESTOP.FAIL"]  # the first request timed out
+    assert fails and all(t.endswith(": sending it again until the rover acks it") for t in fails)
     w.up = w.down = True
     w.run(1.0)
     v = w.host.view(w.now_s)
@@ -263,6 +264,20 @@ def test_rover_reboot_is_logged_and_clears_the_anchor_rows() -> None:
     v = w.host.view(w.now_s)
     assert any(e.code == "ROVER.REBOOT" for e in v.events)
     assert v.link.boot_id == 0xBEEF and len(v.anchors) == 3
+
+
+def test_an_estop_pending_when_the_rover_reboots_is_sent_again_not_called_lost() -> None:
+    w = connected()
+    w.down = False  # the rover never hears it...
+    w.host.estop(w.now_s)
+    w.flush()
+    w.rover = FakeRover(boot_id=0xBEEF)  # ...and restarts
+    w.down = True
+    w.run(1.5)
+    v = w.host.view(w.now_s)
+    assert v.estop is EstopStatus.ACKED and v.state is RunState.ESTOPPED
+    texts = [e.text for e in v.events if e.code.startswith("ESTOP.")]
+    assert not any("may or may not" in t for t in texts), texts
 
 
 def test_api_mode_round_trip_through_xbee_frames() -> None:

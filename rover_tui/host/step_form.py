@@ -31,7 +31,6 @@ from rover_tui.host.formatting import (
     number,
 )
 from rover_tui.nav.mission import (
-    MAX_COORD_CM,
     MAX_FORWARD_CM,
     MAX_SPEED_CM_S,
     MAX_TURN_DEG,
@@ -85,7 +84,7 @@ _SPEED = FieldSpec(
     f"{number(MIN_SPEED_CM_S, 2)}..{number(MAX_SPEED_CM_S, 2)} cm/s; empty: the mission's speed",
     required=False,
 )
-_COORD_HINT = f"site frame, within ±{number(MAX_COORD_CM, 0)} cm"
+_COORD_HINT = "site frame; the path to it must stay on the site's floor"
 
 FIELDS: Mapping[StepKind, tuple[FieldSpec, ...]] = {
     "forward": (

@@ -98,10 +98,15 @@ _VERDICT_SHORT = {
 }
 
 
-def led_short(flags: int) -> tuple[str, ...]:
+_LED_COMPACT = {LedFlags.SATURATED: "SAT"}
+"""Narrow terminals: the one long word (saturation, on every LOS anchor within 4.9 m)
+shortened, so "LOS SAT" fits a narrow range table; the others stay as they are."""
+
+
+def led_short(flags: int, *, compact: bool = False) -> tuple[str, ...]:
     """LED flags as short upper-case words for a table cell ("LOS", "NLOS", "LOW-SNR");
-    unknown bits as "0x20"."""
-    words = [w for bit, w in _LED_SHORT if flags & bit]
+    unknown bits as "0x20". ``compact``: "SAT" for saturated (narrow terminals)."""
+    words = [_LED_COMPACT.get(bit, w) if compact else w for bit, w in _LED_SHORT if flags & bit]
     if flags & ~0x1F:
         words.append(f"0x{flags & ~0x1F:X}")
     return tuple(words)
@@ -125,6 +130,11 @@ def state_word(state: RunState | None) -> str:
     if state is None:
         return "NO DATA"
     return "E-STOPPED" if state is RunState.ESTOPPED else state.name
+
+
+def _ago(age_s: float | None, form: str) -> str:
+    """``form`` with ``3.2 s ago`` in it, "" when the age is unknown."""
+    return "" if age_s is None else form.format(f"{age_s:.1f} s ago")
 
 
 def reason_text(reason: Reason, text: str = "") -> str:
@@ -377,6 +387,38 @@ class RoverView:
     @property
     def state_text(self) -> str:
         return state_word(self.state)
+
+    @property
+    def stale(self) -> bool:
+        """The link is lost (or closed, or no rover answers): the state and telemetry shown
+        are the last known, not live. Decided by the link alarm, not by ``link_ok``: a
+        lost port raises the alarm at once, while ``link_ok`` holds until the timeout."""
+        return self.state is not None and self.alarm(AlarmKind.LINK_LOST) is not None
+
+    @property
+    def data_age_s(self) -> float | None:
+        """Seconds since the newest heartbeat or telemetry (None before either)."""
+        ages = [a for a in (self.link.heartbeat_age_s,
+                            None if self.telemetry is None else self.telemetry.age_s)
+                if a is not None]
+        return min(ages) if ages else None
+
+    @property
+    def state_label(self) -> str:
+        """The state for the banner: ``RUNNING``, or ``last known: RUNNING (3.2 s ago)``
+        while ``stale``."""
+        if not self.stale:
+            return self.state_text
+        return f"last known: {self.state_text}{_ago(self.data_age_s, ' ({})')}"
+
+    @property
+    def stale_note(self) -> str:
+        """A panel's warning line while ``stale`` (``LAST KNOWN 3.2 s ago · link lost``),
+        "" while live."""
+        alarm = self.alarm(AlarmKind.LINK_LOST)
+        if not self.stale or alarm is None:
+            return ""
+        return f"LAST KNOWN{_ago(self.data_age_s, ' {}')} · {alarm.title.lower()}"
 
     @property
     def can_command(self) -> bool:

@@ -184,6 +184,7 @@ class LiveScreen(EstopFirst[None]):
         if not self._composed:
             return  # a switch makes a screen current before it is mounted; next frame
         self.query_one("#banner", StatusBanner).show(live if live is not None else view)
+        self.set_class(view.stale, "-stale")  # the last known, not live: dims the yaw gauge
         self.query_one("#replay", ReplayBar).show(replay)
         narrow = self.size.width < WIDE_COLS
         short = self.size.height < TALL_ROWS
@@ -192,7 +193,7 @@ class LiveScreen(EstopFirst[None]):
         self.query_one("#link", LinkHealth).show(view.link, compact=short, detail=detail)
         large = detail and self.size.width >= XWIDE_COLS
         self.query_one("#compass", Compass).show(view.telemetry, large=large)
-        self.query_one("#ranges", RangeTable).show(view.anchors)
+        self.query_one("#ranges", RangeTable).show(view.anchors, compact=narrow)
         self.query_one("#events", EventLog).show(view.events)
         self._show_plot(view)
         gates = (view.can_command, view.state, replay is not None, view.uploaded_plan_id)

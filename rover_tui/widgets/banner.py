@@ -5,7 +5,9 @@ key (first, so that no footer, however long, can hide it), the state word, the s
 plan and the link's pulse. With an alarm (link lost, e-stop,
 fault, authentication) it grows to one line per alarm on an error background, each line
 starting with a glyph and an upper-case title, so it is impossible to miss and also reads
-in a monochrome terminal. The app sets it with ``show(view)`` (attributes down).
+in a monochrome terminal. While the link is lost the state reads ``last known: RUNNING
+(3.2 s ago)`` in italics (``RoverView.state_label``), so a frozen state is not taken for a
+live one, and the link's pulse is left out (the alarm line says what happened). The app sets it with ``show(view)`` (attributes down).
 """
 
 from __future__ import annotations
@@ -34,13 +36,17 @@ ESTOP_HINT = "f12 E-STOP"
 
 def _summary(view: RoverView, prefix: str) -> Text:
     state = view.state_text
+    stale = view.stale  # the link is lost: what follows is the last known, not live
     text = Text(f" {ESTOP_HINT} ", style="bold reverse")
-    text.append(f" {prefix}{_STATE_GLYPH.get(state, '·')} {state}", style="bold")
+    text.append(f" {prefix}{_STATE_GLYPH.get(state, '·')} {view.state_label}",
+                style="bold italic" if stale else "bold")
     t = view.telemetry
     if t is not None:
-        text.append(f"  {t.step_text}")
+        text.append(f"  {t.step_text}", style="italic" if stale else "")
     if view.plan_id is not None:
-        text.append(f"  plan 0x{view.plan_id:08X}")
+        text.append(f"  plan 0x{view.plan_id:08X}", style="italic" if stale else "")
+    if stale:
+        return text  # no pulse to show; the LINK LOST line below says why (and it fits 80)
     link = view.link
     text.append("  │  ")
     if link.ready and link.link_ok:

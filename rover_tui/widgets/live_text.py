@@ -2,11 +2,15 @@
 
 ``Static.update`` re-lays out the whole screen by default, which at 10 Hz re-renders every
 widget (the plot included). ``LiveText.show_text`` skips unchanged text and asks for a
-layout only when the number of lines changed (the only way these widgets change size).
+layout only when the text's size changed: its number of lines (the height of every
+``height: auto`` widget) or its widest line (the width of a ``width: auto`` one, such as
+the range table's text; without it a wider row wraps inside the old width and the last
+rows fall off the bottom).
 """
 
 from __future__ import annotations
 
+from rich.cells import cell_len
 from rich.text import Text
 from textual.widgets import Static
 
@@ -18,13 +22,14 @@ class LiveText(Static):
                  classes: str | None = None) -> None:
         super().__init__(content, id=id, classes=classes)
         self._shown: str | None = None
-        self._lines = -1
+        self._text_size = (-1, -1)
 
     def show_text(self, text: Text) -> None:
         plain = text.plain
         if plain == self._shown:
             return
-        lines = plain.count("\n") + 1
-        self.update(text, layout=lines != self._lines)
+        lines = plain.split("\n")
+        size = (len(lines), max(cell_len(line) for line in lines))
+        self.update(text, layout=size != self._text_size)
         self._shown = plain
-        self._lines = lines
+        self._text_size = size

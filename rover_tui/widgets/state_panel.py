@@ -2,6 +2,7 @@
 with their standard deviations, the raw fix, wheel PWM, health flags and the last
 command's outcome (``*`` after the plan id: the plan this session uploaded). With
 ``detail`` (tall terminals) also the speed, the telemetry's age and the rover's clock.
+While the link is lost it is all marked as the last known (``state_text``).
 
 ``state_text`` is pure (for the tests); the widget only shows it. Times are the view's
 session clock, so a replayed log reads the same as the live run.
@@ -35,7 +36,21 @@ def _mm(v_m: float) -> str:
 
 def state_text(view: RoverView, *, heading: bool = False, detail: bool = False) -> Text:
     """The panel's lines; ``heading`` adds the heading line (when no yaw gauge is shown),
-    ``detail`` the speed and the telemetry's age and rover clock."""
+    ``detail`` the speed and the telemetry's age and rover clock. While the link is lost
+    (``view.stale``) a ``LAST KNOWN 3.2 s ago · link lost`` line comes first and the rest
+    is dimmed: it is the last known, not live."""
+    text = _body(view, heading=heading, detail=detail)
+    note = view.stale_note
+    if not note:
+        return text
+    text.stylize("dim")
+    out = Text(f"⚠ {note}", style="bold reverse")
+    out.append("\n")
+    out.append_text(text)
+    return out
+
+
+def _body(view: RoverView, *, heading: bool, detail: bool) -> Text:
     text = Text()
     word = view.state_text
     text.append(word, style=_STATE_STYLE.get(word, "bold"))

@@ -61,6 +61,8 @@ class FakeRover:
     ranges_hz: float = 5.0
     speed_m_s: float = 0.5
     nlos_anchor: int = 106
+    saturation_range_m: float = 0.0  # LOS anchors closer than this also report SATURATED
+    # (the simulated P410 does within 4.9 m, so nearly every anchor of a small site does)
     refuse_plans: str = ""  # non-empty: reject every plan with this text
     refuse_start: str = ""  # non-empty: refuse START with this text
     ep: RoverEndpoint = field(init=False)
@@ -219,13 +221,15 @@ class FakeRover:
             d_mm = round(math.hypot(a.x_m - self.x_m, a.y_m - self.y_m) * 1000)
             nlos = a.id == self.nlos_anchor
             bias = 310 if nlos else 0
+            saturated = LedFlags.SATURATED if not nlos and d_mm < self.saturation_range_m * 1000 \
+                else LedFlags(0)
             out.append(AnchorRange(
                 anchor_id=a.id, age_ms=10 + 5 * i, range_status=0, measurement_type=7,
                 prm_mm=d_mm + bias, cre_mm=d_mm + bias + 40, fre_mm=d_mm + bias + 5,
                 prm_err_mm=25 if not nlos else 90, cre_err_mm=180, fre_err_mm=30,
-                requester_led_flags=int(LedFlags.NLOS if nlos else LedFlags.LOS),
+                requester_led_flags=int(LedFlags.NLOS if nlos else LedFlags.LOS | saturated),
                 responder_led_flags=int(LedFlags.NLOS | LedFlags.SNR_LOW if nlos
-                                        else LedFlags.LOS),
+                                        else LedFlags.LOS | saturated),
                 noise=310, vpeak=9120, predicted_mm=d_mm, innovation_mm=bias,
                 verdict=RangeVerdict.REJECTED_GATE if nlos else RangeVerdict.ACCEPTED,
             ))

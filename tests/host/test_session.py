@@ -12,6 +12,7 @@ from rover_tui.host.view import (
     EventSource,
     UploadPhase,
     flag_words,
+    led_short,
     led_words,
     state_word,
 )
@@ -187,6 +188,36 @@ def test_link_timeout_and_port_loss_are_alarms_and_clear_on_recovery() -> None:
     assert w.host.view(w.now_s).alarm(AlarmKind.LINK_LOST) is None
 
 
+def test_while_the_link_is_lost_state_and_telemetry_are_labelled_last_known() -> None:
+    w = connected()
+    w.host.upload(SHORT, w.now_s)
+    w.run(1.0)
+    w.host.start(w.now_s)
+    w.run(0.5)
+    live = w.host.view(w.now_s)
+    assert live.state is RunState.RUNNING and not live.stale
+    assert live.state_label == "RUNNING" and live.stale_note == ""
+    # A lost port: the alarm is up at once, long before link_ok times out.
+    w.host.transport_changed(LinkState.LOST, "read failed: EOF; retry in 0.2 s", w.now_s)
+    w.down = w.up = False
+    w.run(3.2)
+    v = w.host.view(w.now_s)
+    assert v.stale and v.state is RunState.RUNNING and v.data_age_s is not None
+    age = f"{v.data_age_s:.1f} s ago"
+    assert 3.0 < v.data_age_s < 3.4
+    assert v.state_label == f"last known: RUNNING ({age})"
+    assert v.stale_note == f"LAST KNOWN {age} · link lost"
+    # A rover that falls silent on an open port: last known once the timeout has passed.
+    w.host.transport_changed(LinkState.OPEN, "socket://x", w.now_s)
+    w.down = w.up = True
+    w.run(0.5)
+    assert not w.host.view(w.now_s).stale
+    w.down = False
+    w.run(4.0)
+    assert w.host.view(w.now_s).stale_note.endswith("· link lost")
+    assert not session().view(0.0).stale  # nothing known: nothing to label
+
+
 def test_port_open_but_no_rover_becomes_an_alarm_after_the_timeout() -> None:
     s = session()
     s.transport_changed(LinkState.OPEN, "loop://", 0.0)
@@ -310,6 +341,9 @@ def test_read_only_session_refuses_everything_including_estop() -> None:
 def test_words() -> None:
     assert led_words(0) == "-"
     assert led_words(0x11) == "saturated, NLOS"
+    assert led_short(0x09) == ("LOS", "SATURATED") and led_short(0x09, compact=True) == (
+        "LOS", "SAT")
+    assert led_short(0x14, compact=True) == ("NLOS", "LOW-SNR")
     assert state_word(RunState.ESTOPPED) == "E-STOPPED" and state_word(None) == "NO DATA"
     words = dict(flag_words(TelemetryFlags.POSITION_VALID | TelemetryFlags.MISSION_STEP_TIMEOUT))
     assert words == {"position": True, "IMU FAULT": False, "UWB FAULT": False,

@@ -9,9 +9,11 @@ from typing import Any
 
 import pytest
 from textual.app import App
+from textual.geometry import Region
 
 from rover_tui.host.replay import LogPlayer, read_log
-from rover_tui.host.view import RoverView
+from rover_tui.host.view import AnchorRow, RoverView
+from rover_tui.link.rcm import LedFlags
 from rover_tui.link.transport import LinkState
 from rover_tui.messages import LinkData, PortState
 from rover_tui.nav.site import DEFAULT_SITE
@@ -21,10 +23,11 @@ from rover_tui.widgets.banner import StatusBanner, banner_text
 from rover_tui.widgets.compass import LARGE, gauge_lines
 from rover_tui.widgets.event_log import EventLog, event_line
 from rover_tui.widgets.link_health import compact_text, health_text
-from rover_tui.widgets.range_table import HEADERS, table_text
+from rover_tui.widgets.live_text import LiveText
+from rover_tui.widgets.range_table import COMPACT_HEADERS, HEADERS, RangeTable, table_text
 from rover_tui.widgets.replay_bar import ReplayStatus, replay_text
 from rover_tui.widgets.site_plot import SitePlot
-from rover_tui.widgets.state_panel import state_text
+from rover_tui.widgets.state_panel import StatePanel, state_text
 from tests.host.fake_rover import KEY
 from tests.ui.snapshot_apps.live_data import SCENARIOS, view_in, wire_in
 from tests.ui.snapshot_apps.logs_app import make_logs
@@ -100,6 +103,87 @@ def test_range_table_text_flags_nlos_by_word_and_colour(views: dict[str, RoverVi
     styles = {str(s.style) for s in text.spans if "NLOS" in text.plain[s.start:s.end]}
     assert any("red" in st for st in styles)
     assert "no range reports yet" in table_text(()).plain
+
+
+def test_compact_range_table_keeps_the_flags_in_80_columns(views: dict[str, RoverView]) -> None:
+    text = table_text(views["saturated"].anchors, compact=True)
+    lines = text.plain.splitlines()
+    assert lines[0].split() == [w for h in COMPACT_HEADERS for w in h.split()]
+    assert [line.split()[:4] for line in lines[1:]] == [
+        ["101!", "3309", "±25", "LOS"], ["103!", "1323", "±25", "LOS"],
+        ["106!", "4180", "±90", "NLOS"]]
+    assert "LOS SAT " in lines[1] and "NLOS LOW-SNR" in lines[3] and "rej gate" in lines[3]
+    assert max(len(line) for line in lines) <= 78  # 80 columns less the padding
+    styles = {text.plain[s.start:s.end]: str(s.style) for s in text.spans}
+    assert "yellow" in styles["SAT"] and "red" in styles["NLOS"]
+    wide = table_text(views["saturated"].anchors).plain.splitlines()
+    assert "LOS SATURATED  LOS SATURATED" in wide[1]  # the full form is unchanged
+
+
+async def test_after_the_link_is_lost_state_and_telemetry_read_as_last_known(
+        views: dict[str, RoverView]) -> None:
+    lost = views["link_lost"]
+    age = f"{lost.data_age_s:.1f} s ago"
+    banner = banner_text(lost).plain.splitlines()
+    assert banner[0] == f" f12 E-STOP  ▶ last known: RUNNING ({age})  step 3 of 8  plan 0x{lost.plan_id:08X}"
+    assert banner[1].startswith("⚠ LINK LOST")  # the pulse ("hb 4.6 s") is not shown as live
+    panel = state_text(lost, heading=True)
+    lines = panel.plain.splitlines()
+    assert lines[0] == f"⚠ LAST KNOWN {age} · link lost"
+    assert lines[1].startswith("RUNNING  step 3 of 8") and "PWM +42/+40 %" in panel.plain
+    body = panel.plain.index(lines[1])
+    assert any(s.start <= body and s.end == len(panel.plain) and "dim" in str(s.style)
+               for s in panel.spans)  # everything below the note is dimmed
+    live = views["running"]
+    assert "last known" not in banner_text(live).plain.lower()
+    assert "LAST KNOWN" not in state_text(live).plain and not any(
+        "dim" in str(s.style) for s in state_text(live).spans)
+    app = Host()
+    async with app.run_test(size=(120, 40)) as pilot:
+        app.live.show(lost)
+        await pilot.pause()
+        assert app.live.has_class("-stale")
+        shown = app.live.query_one("#state", StatePanel).render_lines(Region(0, 0, 44, 2))
+        assert "LAST KNOWN" in shown[1].text  # under the top border
+        app.live.show(live)
+        await pilot.pause()
+        assert not app.live.has_class("-stale")
+
+
+def _calm(view: RoverView) -> RoverView:
+    """``view`` with plain LOS on every anchor: the narrowest LED words."""
+    los = int(LedFlags.LOS)
+    rows = tuple(dataclasses.replace(a, requester_led=los, responder_led=los)
+                 for a in view.anchors)
+    return dataclasses.replace(view, revision=view.revision - 1, anchors=rows)
+
+
+@pytest.mark.parametrize("size", [(80, 24), (60, 20), (120, 40)])
+async def test_every_anchor_row_is_on_screen_when_the_led_words_grow(
+        views: dict[str, RoverView], size: tuple[int, int]) -> None:
+    """The simulated P410 flags LOS and SATURATED on every anchor within 4.9 m: the rows
+    grow wider with no more lines, and must neither wrap nor push the last anchor off."""
+    app = Host()
+    async with app.run_test(size=size) as pilot:
+        view = views["saturated"]
+        app.live.show(_calm(view))
+        await pilot.pause()
+        app.live.show(view)
+        await pilot.pause()
+        await pilot.pause()
+        table = app.live.query_one("#ranges", RangeTable)
+        body = table.query_one("#range-text", LiveText)
+        rows: tuple[AnchorRow, ...] = view.anchors
+        assert len(rows) == 3
+        assert body.size.height == 1 + len(rows)  # the header on one line, a line per anchor
+        assert table.scrollable_content_region.contains_region(
+            Region(table.scrollable_content_region.x, body.region.y,
+                   1, body.size.height))  # none cut off at the bottom
+        shown = [strip.text for strip in body.render_lines(Region(0, 0, *body.outer_size))]
+        assert shown[0].split()[0] == "id" and shown[0].rstrip().endswith("status")
+        assert [line.split()[0] for line in shown[1:]] == [f"{r.anchor_id}!" for r in rows]
+        if size[0] >= 80:
+            assert table.max_scroll_x == 0  # every column fits: nothing to scroll to
 
 
 def test_panels_text(views: dict[str, RoverView]) -> None:

@@ -26,7 +26,9 @@ async def settle(pilot) -> None:  # type: ignore[no-untyped-def]
 
 CASES = [("running", WIDE), ("running", SMALL), ("link_lost", WIDE), ("link_lost", SMALL),
          ("estopped", WIDE), ("fault", SMALL), ("paused", WIDE), ("idle", SMALL),
-         ("running", TALL), ("link_lost", TALL)]
+         ("running", TALL), ("link_lost", TALL), ("saturated", SMALL)]
+"""``saturated``: the LED flags the simulated P410 reports (LOS and SATURATED within 4.9 m,
+NLOS on one anchor), the widest range table a small site produces."""
 
 
 @pytest.mark.parametrize(("scenario", "size"), CASES,

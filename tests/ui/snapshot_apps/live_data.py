@@ -11,11 +11,14 @@ from rover_tui.nav.mission import load_mission
 from tests.host.fake_rover import FakeRover, Wire, session
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
-SCENARIOS = ("running", "link_lost", "estopped", "fault", "paused", "idle")
+SCENARIOS = ("running", "saturated", "link_lost", "estopped", "fault", "paused", "idle")
+"""``saturated``: running, with the LED flags the simulated P410 reports on a small site
+(LOS and SATURATED within 4.9 m, NLOS on anchor 106): the longest words the table shows."""
 
 
 def wire_in(scenario: str) -> Wire:
-    w = Wire(session(url="socket://127.0.0.1:54321"), FakeRover(speed_m_s=0.1))
+    rover = FakeRover(speed_m_s=0.1, saturation_range_m=4.9 if scenario == "saturated" else 0.0)
+    w = Wire(session(url="socket://127.0.0.1:54321"), rover)
     w.host.transport_changed(LinkState.OPEN, "socket://127.0.0.1:54321", 0.0)
     w.run(1.5)
     if scenario == "idle":

@@ -7,7 +7,8 @@ fault, authentication) it grows to one line per alarm on an error background, ea
 starting with a glyph and an upper-case title, so it is impossible to miss and also reads
 in a monochrome terminal. While the link is lost the state reads ``last known: RUNNING
 (3.2 s ago)`` in italics (``RoverView.state_label``), so a frozen state is not taken for a
-live one, and the link's pulse is left out (the alarm line says what happened). The app sets it with ``show(view)`` (attributes down).
+live one, and the link's pulse is left out (the alarm line says what happened). The app
+sets it with ``show(view)`` (attributes down).
 """
 
 from __future__ import annotations

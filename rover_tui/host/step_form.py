@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
 from rover_tui.errors import Issue
@@ -151,29 +151,47 @@ class StepCheck:
     """Message per field name, as the nav core words it."""
     other_errors: tuple[str, ...] = ()
     """Problems not about one field of this step (the path, later steps, the step count)."""
+    missing: frozenset[str] = frozenset()
+    """Names of the required fields left empty (each also has a message in field_errors)."""
 
     @property
     def ok(self) -> bool:
         return self.step is not None and not self.field_errors and not self.other_errors
 
+    def shown_field_errors(self, touched: Collection[str], *, submitted: bool) -> dict[str, str]:
+        """The field messages a form shows: an empty required field the operator has not
+        typed in (``touched``) is not an error yet, until an attempt to submit."""
+        return {
+            name: message
+            for name, message in self.field_errors.items()
+            if submitted or name in touched or name not in self.missing
+        }
+
 
 def _read_numbers(
     kind: StepKind, values: Mapping[str, str]
-) -> tuple[dict[str, float | None], dict[str, str]]:
+) -> tuple[dict[str, float | None], dict[str, str], frozenset[str]]:
+    """The fields' numbers, messages keyed by field name, and the empty required fields.
+
+    These messages are the form's own (the YAML validator never sees an empty field), so
+    they name the field by the label the form shows, not by its YAML key.
+    """
     numbers: dict[str, float | None] = {}
     errors: dict[str, str] = {}
+    missing: set[str] = set()
     for spec in FIELDS[kind]:
         text = values.get(spec.name, "").strip()
         if not text:
             if spec.required:
-                errors[spec.name] = f"{spec.name}: enter {spec.label.lower()} in {spec.unit}"
+                errors[spec.name] = f"{spec.label}: enter a value in {spec.unit}"
+                missing.add(spec.name)
             numbers[spec.name] = None
             continue
         try:
             numbers[spec.name] = float(text)
         except ValueError:
-            errors[spec.name] = f"{spec.name}: expected a number of {spec.unit}, got {text!r}"
-    return numbers, errors
+            errors[spec.name] = f"{spec.label}: expected a number of {spec.unit}, got {text!r}"
+    return numbers, errors, frozenset(missing)
 
 
 def _build(kind: StepKind, n: Mapping[str, float | None]) -> Step:
@@ -209,9 +227,9 @@ def check_step(
     appends); False: it replaces step ``index``. Limits come from the nav core's
     ``check_mission``; with a ``site`` the path is checked against the boundary too.
     """
-    numbers, errors = _read_numbers(kind, values)
+    numbers, errors, missing = _read_numbers(kind, values)
     if errors:
-        return StepCheck(None, errors)
+        return StepCheck(None, errors, missing=missing)
     step = _build(kind, numbers)
     candidate = insert_step(mission, index, step) if insert else replace_step(mission, index, step)
     field_errors: dict[str, str] = {}

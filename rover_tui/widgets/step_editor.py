@@ -3,7 +3,9 @@
 The :class:`StepEditor` shows one input per field of the step kind (``step_form.FIELDS``),
 checks every keystroke with ``step_form.check_step`` (the nav core's limits and messages,
 the step checked in place in the mission, the path against the site) and shows each
-message under its field. It returns the new step only when it is valid.
+message under its field; an empty required field waits to be called an error until the
+operator types in it or tries to submit (``StepCheck.shown_field_errors``). It returns the
+new step only when it is valid.
 """
 
 from __future__ import annotations
@@ -99,8 +101,12 @@ class StepEditor(EstopFirstModal[Step | None]):
         & .field-hint { color: $text-muted; padding-left: 16; height: auto; }
         & .field-error { color: $text-error; padding-left: 16; height: auto; }
         & #other-errors { color: $text-error; height: auto; }
+        & .dialog-buttons { dock: bottom; }  /* never scrolled away when the fields overflow */
+        &.-short .dialog-title { margin: 0 0 1 0; }  /* a goto form fits 60 x 20 */
         }"""
     )
+    # Below 30 rows the title drops its top margin, so a goto form's fields fit 60 x 20.
+    VERTICAL_BREAKPOINTS = [(0, "-short"), (30, "-tall")]  # noqa: RUF012
     BINDINGS: ClassVar[list[BindingType]] = [
         ESTOP_BINDING,
         Binding("escape", "cancel", "Cancel", id="dialog.cancel",
@@ -125,6 +131,8 @@ class StepEditor(EstopFirstModal[Step | None]):
         self._site = site
         self._values = initial_values(kind, step)
         self._check: StepCheck | None = None
+        self._touched: set[str] = set()  # fields the operator has typed in
+        self._submitted = False  # an attempt to submit shows every error
 
     @property
     def check(self) -> StepCheck | None:
@@ -174,21 +182,31 @@ class StepEditor(EstopFirstModal[Step | None]):
             site=self._site,
         )
         self._check = check
+        shown = check.shown_field_errors(self._touched, submitted=self._submitted)
         for spec in FIELDS[self._kind]:
-            message = check.field_errors.get(spec.name, "")
-            self.query_one(f"#error-{spec.name}", Static).update(message)
+            message = shown.get(spec.name, "")
+            error = self.query_one(f"#error-{spec.name}", Static)
+            error.update(message)
+            error.display = bool(message)
             self.query_one(f"#field-{spec.name}", Input).set_class(bool(message), "-invalid")
-        self.query_one("#other-errors", Static).update("\n".join(check.other_errors))
-        self.query_one("#ok", Button).disabled = not check.ok
+        other = self.query_one("#other-errors", Static)
+        other.update("\n".join(check.other_errors))
+        other.display = bool(check.other_errors)
+        # OK stays enabled while the only problems are not shown yet: pressing it is an
+        # attempt to submit, which shows them.
+        self.query_one("#ok", Button).disabled = bool(shown or check.other_errors)
         return check
 
     @on(Input.Changed)
-    def _changed(self) -> None:
+    def _changed(self, event: Input.Changed) -> None:
+        if event.input.id is not None:
+            self._touched.add(event.input.id.removeprefix("field-"))
         self._recheck()
 
     @on(Input.Submitted)
     @on(Button.Pressed, "#ok")
     def _submit(self) -> None:
+        self._submitted = True
         check = self._recheck()
         if check.ok:
             self.dismiss(check.step)

@@ -8,7 +8,7 @@ import os
 from pathlib import Path
 
 import pytest
-from textual.widgets import Button, Input, OptionList, Tabs
+from textual.widgets import Button, Input, OptionList, Static, Tabs
 
 from rover_tui.host.drafts import DraftStore
 from rover_tui.nav.mission import (
@@ -210,6 +210,84 @@ async def test_edit_a_step_with_field_validation(missions: Path) -> None:
         mission = screen.current_mission
         assert mission is not None and mission.steps[0] == Forward(1.5, 0.05)
         assert "  - {forward: 150, speed_cm_s: 5}" in screen.yaml_text.splitlines()
+
+
+async def _open_new_goto(pilot, app: Harness) -> StepEditor:  # type: ignore[no-untyped-def]
+    await pilot.pause()
+    screen_of(pilot).query_one("#steps", StepList).focus()
+    await pilot.press("a")
+    await pilot.pause()
+    await pilot.press("g")
+    await pilot.pause()
+    editor = app.screen
+    assert isinstance(editor, StepEditor)
+    return editor
+
+
+def _shown_errors(editor: StepEditor) -> list[str]:
+    return [
+        str(error.render()) for error in editor.query(".field-error").results(Static)
+        if error.display and str(error.render())
+    ]
+
+
+async def test_a_fresh_goto_form_shows_no_error_until_typed_in_or_submitted(
+    missions: Path,
+) -> None:
+    app = make_app(missions)
+    async with app.run_test(size=(120, 40)) as pilot:
+        editor = await _open_new_goto(pilot, app)
+        screen = find_screen(pilot, MissionScreen)
+        assert editor.check is not None and not editor.check.ok  # goto has no default point
+        assert _shown_errors(editor) == []
+        assert not editor.query(".-invalid")
+        assert not editor.query_one("#ok", Button).disabled  # pressing it is an attempt
+        # Typing in x and leaving it empty makes x an error; y is still untouched.
+        x = editor.query_one("#field-x_cm", Input)
+        x.focus()
+        await pilot.press("5", "backspace")
+        await pilot.pause()
+        assert _shown_errors(editor) == ["x: enter a value in cm"]
+        # Submitting shows every error and keeps the form open.
+        await pilot.press("enter")
+        await pilot.pause()
+        assert app.screen is editor
+        assert _shown_errors(editor) == ["x: enter a value in cm", "y: enter a value in cm"]
+        assert editor.query_one("#ok", Button).disabled
+        mission = screen.current_mission
+        assert mission is not None and len(mission.steps) == 8
+
+
+async def test_ok_on_a_fresh_goto_form_is_refused_with_the_errors(missions: Path) -> None:
+    app = make_app(missions)
+    async with app.run_test(size=(120, 40)) as pilot:
+        editor = await _open_new_goto(pilot, app)
+        editor.query_one("#ok", Button).press()
+        await pilot.pause()
+        assert app.screen is editor
+        assert _shown_errors(editor) == ["x: enter a value in cm", "y: enter a value in cm"]
+
+
+# 60 x 16: the fields overflow the dialog and scroll; the buttons stay in view.
+@pytest.mark.parametrize("size", [(60, 20), (80, 24), (60, 16)])
+async def test_the_goto_form_buttons_are_visible_on_a_small_terminal(
+    missions: Path, size: tuple[int, int]
+) -> None:
+    app = make_app(missions)
+    async with app.run_test(size=size) as pilot:
+        editor = await _open_new_goto(pilot, app)
+        await pilot.press("enter")  # with both errors shown: the form at its tallest
+        await pilot.pause()
+        assert app.screen is editor and len(_shown_errors(editor)) == 2
+        dialog = editor.query_one("StepEditor > Vertical")
+        for button_id in ("#ok", "#cancel"):
+            button = editor.query_one(button_id, Button)
+            region = button.region  # where the compositor put it, scrolled or not
+            assert region.height == 1, button_id
+            assert editor.region.contains_region(region), (button_id, region)
+            assert dialog.content_region.contains_region(region), (
+                button_id, region, dialog.content_region
+            )
 
 
 async def test_edit_refuses_a_step_that_leaves_the_site(missions: Path) -> None:

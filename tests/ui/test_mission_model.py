@@ -238,11 +238,28 @@ def test_check_step_uses_the_nav_core_messages() -> None:
 def test_check_step_empty_and_non_numbers() -> None:
     check = check_step("goto", {"x_cm": "", "y_cm": "abc"}, SQUARE, 0, insert=True)
     assert check.step is None and not check.ok
-    assert check.field_errors["x_cm"] == "x_cm: enter x in cm"
-    assert "expected a number" in check.field_errors["y_cm"]
+    # The form's own messages use the label it shows; the keys stay the YAML keys.
+    assert check.field_errors["x_cm"] == "x: enter a value in cm"
+    assert check.field_errors["y_cm"] == "y: expected a number of cm, got 'abc'"
+    assert check.missing == {"x_cm"}
     # An optional empty speed is the mission's default, not an error.
     check = check_step("forward", {"forward": "50", "speed_cm_s": " "}, SQUARE, 0, insert=True)
     assert check.ok and check.step == Forward(0.5)
+
+
+def test_an_untouched_empty_field_is_not_shown_as_an_error_until_submit() -> None:
+    check = check_step("goto", {}, SQUARE, 1, insert=True)  # a fresh goto form
+    assert not check.ok and check.missing == {"x_cm", "y_cm"}
+    assert check.shown_field_errors((), submitted=False) == {}
+    assert check.shown_field_errors({"x_cm"}, submitted=False) == {
+        "x_cm": "x: enter a value in cm"
+    }
+    assert check.shown_field_errors((), submitted=True) == check.field_errors
+    # A bad number is shown whether or not the field was typed in (an edited step).
+    bad = check_step("goto", {"x_cm": "-", "y_cm": ""}, SQUARE, 1, insert=True)
+    assert bad.shown_field_errors((), submitted=False) == {
+        "x_cm": "x: expected a number of cm, got '-'"
+    }
 
 
 def test_check_step_reports_the_path_and_other_steps() -> None:

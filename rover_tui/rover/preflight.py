@@ -4,7 +4,7 @@ The config, site and key problems are the ones a start would stop at (the CLI co
 them all, not the first). This module adds what a start would only find out by trying:
 the serial devices (there, a character device, readable and writable by this user), the
 motors' sysfs PWM chips and GPIO (there, or exportable by this user) and the run log's
-folder (writable, or creatable). Each check returns plain problem lines; nothing is
+folder (there, and writable). Each check returns plain problem lines; nothing is
 opened, exported or written.
 """
 
@@ -78,8 +78,8 @@ def log_problems(path: str | Path | None) -> list[str]:
         return []
     p = Path(path)
     folder = p.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent  # the runner makes the missing folders
+    if not folder.is_dir():  # the runner makes no folders (runlog.RunLog): a typo stays one
+        return [f"log {p}: the folder {folder} does not exist"]
     if not os.access(folder, os.W_OK | os.X_OK):
         return [f"log {p}: {folder} is not writable by this user ({_user()})"]
     return []

@@ -424,3 +424,14 @@ def test_a_sim_start_far_from_the_missions_is_warned_about(
     for near in (SimConfig(start=Pose2D(0.1, 0.0, 0.0)), SimConfig()):
         _warn_about_starts(near, m, RoverConfig())
     assert capsys.readouterr().err == ""
+
+
+def test_check_wants_the_log_folder_to_exist_as_the_runner_does(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rover_tui.rover.preflight import log_problems
+
+    assert log_problems(tmp_path / "typo" / "run.jsonl") == [
+        f"log {tmp_path}/typo/run.jsonl: the folder {tmp_path}/typo does not exist"]
+    assert log_problems(tmp_path / "run.jsonl") == []
+    monkeypatch.setattr("rover_tui.rover.preflight.os.access", lambda p, m: False)
+    assert "is not writable by this user" in log_problems(tmp_path / "run.jsonl")[0]

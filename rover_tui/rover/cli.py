@@ -215,22 +215,18 @@ def _on_signals(stop: Callable[[str], None]) -> None:
 
 # -- replay -------------------------------------------------------------------------------
 def _replay(path: str) -> int:
-    from rover_tui.rover.replay import replay
+    from rover_tui.rover.replay import mismatch_text, replay
 
     rep = replay(path)
     print(f"replayed {rep.ticks} ticks, {rep.ranges} ranges, {rep.imu_samples} IMU samples, "
           f"{rep.commands} commands, {rep.plans} plans from {path}"
           f"{' (torn last line ignored)' if rep.torn_tail else ''}")
-    t = rep.first_mismatch_t_s
     if rep.ticks == 0:
         print("no control tick in the log: nothing to reproduce or contradict")
     elif rep.exact:
         print("estimates, wheel commands and states: reproduced exactly")
     else:
-        print(f"MISMATCH: {rep.estimate_mismatches} estimates (max "
-              f"{rep.max_position_diff_m * 1000:.3f} mm), {rep.command_mismatches} commands, "
-              f"{rep.state_mismatches} states, first at line {rep.first_mismatch_line} "
-              f"(t = {'?' if t is None else f'{t:.3f}'} s)")
+        print(mismatch_text(rep))
     for note in rep.notes:  # one line per run of a log with several; kinds skipped
         print(note)
     if rep.logged_truth_rmse_m is not None and rep.replay_truth_rmse_m is not None:

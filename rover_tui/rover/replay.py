@@ -313,10 +313,16 @@ def _outcome(run: ReplayReport) -> str:
         return "no control tick to compare (nothing was reproduced or contradicted)"
     if run.exact:
         return f"{run.ticks} ticks, reproduced exactly"
-    t = run.first_mismatch_t_s
-    return (f"{run.ticks} ticks, MISMATCH: {run.estimate_mismatches} estimates (max "
-            f"{run.max_position_diff_m * 1000:.3f} mm), {run.command_mismatches} commands, "
-            f"{run.state_mismatches} states, first at line {run.first_mismatch_line} "
+    return f"{run.ticks} ticks, {mismatch_text(run)}"
+
+
+def mismatch_text(rep: ReplayReport) -> str:
+    """``MISMATCH: 3 estimates (max 1.234 mm), 0 commands, 0 states, first at line 681
+    (t = 5.400 s)``: a run's, or (the CLI) a whole log's."""
+    t = rep.first_mismatch_t_s
+    return (f"MISMATCH: {rep.estimate_mismatches} estimates (max "
+            f"{rep.max_position_diff_m * 1000:.3f} mm), {rep.command_mismatches} commands, "
+            f"{rep.state_mismatches} states, first at line {rep.first_mismatch_line} "
             f"(t = {'?' if t is None else f'{t:.3f}'} s)")
 
 
@@ -387,10 +393,11 @@ def _replay_run(log: LogRead, path: str, span: range) -> ReplayReport:
                 bad = False
                 # The digest is the exact check; the rounded fields people (and the TUI's
                 # replay, the CSV export) read must agree with it too, or the line was edited.
-                if (tick_digest(row, *cmd) != digest or not _close(logged, row)
+                estimate_ok = _close(logged, row)
+                if (tick_digest(row, *cmd) != digest or not estimate_ok
                         or not _close_pct(logged_lr, cmd)):
                     bad = True
-                    if not _close(logged, row):
+                    if not estimate_ok:
                         rep.estimate_mismatches += 1
                     else:
                         rep.command_mismatches += 1

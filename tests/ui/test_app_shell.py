@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from textual.command import CommandPalette
+from textual.pilot import Pilot
 from textual.widgets import Label
 
 from rover_tui.app import RoverApp
@@ -185,16 +186,22 @@ BAD_FIELD = ("name: badf\nsteps:\n  - forward: 100\n  - turn: 90\n  - forwrd: 50
              "  - forward: -20\n")
 
 
+async def _editor_with_issues(pilot: Pilot[None], app: RoverApp) -> MissionScreen:
+    """The Mission screen, its editor holding ``BAD_FIELD`` (two issues, checked)."""
+    await pilot.press("1")
+    mission = app.screen
+    assert isinstance(mission, MissionScreen)
+    mission.set_yaml(BAD_FIELD)
+    await wait_until(pilot, lambda: mission.current_mission is None, "the issues")
+    return mission
+
+
 async def test_live_upload_refuses_the_editors_invalid_mission(tmp_path: Path) -> None:
     """QA: square-1m loaded, then a file with errors in the editor: Live's u (and the
     palette) sent the old square-1m. Now every upload key refuses, with f5's reason."""
     app = make_app(tmp_path, key=KEY, link_factory=scripted())
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.press("1")
-        mission = app.screen
-        assert isinstance(mission, MissionScreen)
-        mission.set_yaml(BAD_FIELD)
-        await wait_until(pilot, lambda: mission.current_mission is None, "the issues")
+        mission = await _editor_with_issues(pilot, app)
         await pilot.press("f5")
         await pilot.pause()
         f5_reason = mission.upload_status.reason
@@ -239,11 +246,7 @@ async def test_an_error_typed_just_before_leaving_the_editor_blocks_live_upload(
 async def test_live_upload_sends_the_editors_valid_mission(tmp_path: Path) -> None:
     app = make_app(tmp_path, key=KEY, link_factory=scripted())
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.press("1")
-        mission = app.screen
-        assert isinstance(mission, MissionScreen)
-        mission.set_yaml(BAD_FIELD)
-        await wait_until(pilot, lambda: mission.current_mission is None, "the issues")
+        mission = await _editor_with_issues(pilot, app)
         mission.set_yaml(BAD_FIELD.replace("forwrd", "forward").replace("-20", "20"))
         await wait_until(pilot, lambda: mission.current_mission is not None, "a fix")
         await pilot.press("2")

@@ -135,12 +135,17 @@ class Walker:
         return not missing
 
     def number(
-        self, node: yaml.Node, path: str, lo: float = -math.inf, hi: float = math.inf
+        self, node: yaml.Node, path: str, lo: float = -math.inf, hi: float = math.inf,
+        *, unit: str = ""
     ) -> float | None:
+        """``unit`` goes into the message ("expected a number (mm)")."""
         self.note(path, node)
         v = plain_float(node, self.scalar(node))
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.issue(f"expected a finite number; got {kind_of(node, v)}", node, path)
+            what = "a number" if isinstance(v, bool) or not isinstance(v, (int, float)) \
+                else "a finite number"
+            self.issue(f"expected {what}{f' ({unit})' if unit else ''}; got {kind_of(node, v)}",
+                       node, path)
             return None
         if not lo <= v <= hi:
             self.issue(f"expected {lo:g}..{hi:g}; got {v!r}", node, path)
@@ -162,7 +167,7 @@ class Walker:
 
     def string(self, node: yaml.Node, path: str, choices: tuple[str, ...] = ()) -> str | None:
         v = self.scalar(node)
-        if not isinstance(v, str) or not v:
+        if not isinstance(v, str) or not v.strip():
             self.issue(f"expected a non-empty string; got {kind_of(node, v)}", node, path)
             return None
         if choices and v not in choices:

@@ -52,7 +52,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import yaml
@@ -60,7 +59,7 @@ from numpy.typing import NDArray
 
 from rover_tui.errors import ConfigError, Issue, RoverError
 from rover_tui.nav.geometry import point_in_polygon
-from rover_tui.yaml_walk import construct_scalar, kind_of, plain_float, read_text
+from rover_tui.yaml_walk import Walker, kind_of, read_text
 
 __all__ = [
     "DEFAULT_SITE",
@@ -329,74 +328,12 @@ _ANCHOR_KEYS = ("id", "x_mm", "y_mm", "z_mm")
 _ROVER_KEYS = ("radio_id", "antenna_height_mm")
 
 
-class _Reader:
-    """Walks a composed YAML node tree, collecting issues with line numbers."""
-
-    def __init__(self, filename: str) -> None:
-        self.filename = filename
-        self.issues: list[Issue] = []
-        self.lines: dict[str, int] = {}
-        self._constructor = yaml.constructor.SafeConstructor()
-
-    def issue(self, message: str, node: yaml.Node | None, field: str | None) -> None:
-        line = node.start_mark.line + 1 if node is not None else None
-        self.issues.append(Issue(message, file=self.filename, line=line, field=field))
-
-    def mapping(
-        self, node: yaml.Node, field: str, allowed: tuple[str, ...]
-    ) -> dict[str, yaml.Node] | None:
-        if not isinstance(node, yaml.MappingNode):
-            self.issue(f"expected a mapping; got {kind_of(node)}", node, field)
-            return None
-        out: dict[str, yaml.Node] = {}
-        for key_node, value_node in node.value:
-            key = key_node.value if isinstance(key_node, yaml.ScalarNode) else None
-            path = f"{field}.{key}" if field else str(key)
-            if not isinstance(key, str) or key not in allowed:
-                self.issue(
-                    f"unknown key {key!r}; expected one of: {', '.join(allowed)}",
-                    key_node,
-                    path,
-                )
-                continue
-            if key in out:
-                self.issue(f"duplicate key '{key}'", key_node, path)
-                continue
-            out[key] = value_node
-            self.lines[path] = key_node.start_mark.line + 1
-        return out
-
-    def scalar(self, node: yaml.Node) -> Any:
-        if not isinstance(node, yaml.ScalarNode):
-            return node  # the caller reports the kind
-        return construct_scalar(self._constructor, node)
-
-    def number(self, node: yaml.Node, field: str) -> float | None:
-        value = plain_float(node, self.scalar(node))
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.issue(f"expected a number (mm); got {kind_of(node, value)}", node, field)
-            return None
-        if not math.isfinite(value):
-            self.issue(f"expected a finite number; got {value}", node, field)
-            return None
-        return float(value)
-
-    def integer(self, node: yaml.Node, field: str) -> int | None:
-        value = self.scalar(node)
-        if isinstance(value, bool) or not isinstance(value, int):
-            self.issue(f"expected an integer; got {kind_of(node, value)}", node, field)
-            return None
-        return value
-
-    def string(self, node: yaml.Node, field: str) -> str | None:
-        value = self.scalar(node)
-        if not isinstance(value, str) or not value.strip():
-            self.issue(f"expected a non-empty string; got {kind_of(node, value)}", node, field)
-            return None
-        return value
-
-
-
+def _fields(r: Walker, node: yaml.Node, path: str, allowed: tuple[str, ...]
+            ) -> dict[str, yaml.Node] | None:
+    """{key: value node} of a mapping (unknown and duplicate keys reported); None, reported,
+    for anything else."""
+    got = r.mapping(node, path, allowed)
+    return {k: v for k, (_, v) in got.items()} if isinstance(node, yaml.MappingNode) else None
 
 
 def parse_site(text: str, filename: str = "<string>") -> Site:
@@ -411,10 +348,10 @@ def parse_site(text: str, filename: str = "<string>") -> Site:
         line = mark.line + 1 if mark is not None else None
         problem = getattr(exc, "problem", None) or str(exc)
         raise ConfigError(Issue(f"not valid YAML: {problem}", file=filename, line=line)) from exc
-    r = _Reader(filename)
+    r = Walker(filename)
     if root is None:
         raise ConfigError(Issue("the file is empty; expected a site mapping", file=filename))
-    top = r.mapping(root, "", _TOP_KEYS)
+    top = _fields(r, root, "", _TOP_KEYS)
     if top is None:
         raise ConfigError(r.issues)
     for key in ("name", "anchors", "rover"):
@@ -432,7 +369,7 @@ def parse_site(text: str, filename: str = "<string>") -> Site:
         else:
             for i, item in enumerate(seq.value):
                 path = f"anchors[{i}]"
-                fields = r.mapping(item, path, _ANCHOR_KEYS)
+                fields = _fields(r, item, path, _ANCHOR_KEYS)
                 if fields is None:
                     continue
                 ok = True
@@ -442,7 +379,7 @@ def parse_site(text: str, filename: str = "<string>") -> Site:
                         ok = False
                 aid = r.integer(fields["id"], f"{path}.id") if "id" in fields else None
                 xyz = [
-                    r.number(fields[k], f"{path}.{k}") if k in fields else None
+                    r.number(fields[k], f"{path}.{k}", unit="mm") if k in fields else None
                     for k in ("x_mm", "y_mm", "z_mm")
                 ]
                 if not ok or aid is None or xyz[0] is None or xyz[1] is None:
@@ -456,7 +393,7 @@ def parse_site(text: str, filename: str = "<string>") -> Site:
     radio_id: int | None = None
     antenna_m: float | None = None
     if "rover" in top:
-        rover = r.mapping(top["rover"], "rover", _ROVER_KEYS)
+        rover = _fields(r, top["rover"], "rover", _ROVER_KEYS)
         if rover is not None:
             for key in _ROVER_KEYS:
                 if key not in rover:
@@ -464,7 +401,7 @@ def parse_site(text: str, filename: str = "<string>") -> Site:
             if "radio_id" in rover:
                 radio_id = r.integer(rover["radio_id"], "rover.radio_id")
             if "antenna_height_mm" in rover:
-                h = r.number(rover["antenna_height_mm"], "rover.antenna_height_mm")
+                h = r.number(rover["antenna_height_mm"], "rover.antenna_height_mm", unit="mm")
                 antenna_m = None if h is None else h / 1000.0
 
     boundary: tuple[tuple[float, float], ...] | None = None
@@ -488,7 +425,7 @@ def parse_site(text: str, filename: str = "<string>") -> Site:
     return Site(name, anchors_t, radio_id, antenna_m, boundary)
 
 
-def _read_boundary(r: _Reader, node: yaml.Node) -> tuple[tuple[float, float], ...] | None:
+def _read_boundary(r: Walker, node: yaml.Node) -> tuple[tuple[float, float], ...] | None:
     if not isinstance(node, yaml.SequenceNode):
         r.issue(f"expected a list of [x, y] points; got {kind_of(node, r.scalar(node))}",
                 node, "boundary_mm")
@@ -502,8 +439,8 @@ def _read_boundary(r: _Reader, node: yaml.Node) -> tuple[tuple[float, float], ..
                     item, path)
             ok = False
             continue
-        x = r.number(item.value[0], path)
-        y = r.number(item.value[1], path)
+        x = r.number(item.value[0], path, unit="mm")
+        y = r.number(item.value[1], path, unit="mm")
         if x is None or y is None:
             ok = False
             continue
@@ -516,7 +453,7 @@ def _read_boundary(r: _Reader, node: yaml.Node) -> tuple[tuple[float, float], ..
 
 
 def _line_for(
-    r: _Reader, field: str, top: dict[str, yaml.Node], anchor_nodes: list[yaml.Node]
+    r: Walker, field: str, top: dict[str, yaml.Node], anchor_nodes: list[yaml.Node]
 ) -> int | None:
     """Line of the node a semantic problem is about (the field itself or its parent)."""
     if field.startswith("anchors["):

@@ -145,19 +145,32 @@ def test_unknown_keys_name_file_line_and_field() -> None:
 @pytest.mark.parametrize(
     ("old", "new", "field", "line", "text"),
     [
-        ("x_mm: 4000", "x_mm: four", "anchors[1].x_mm", 4, "expected a number"),
-        ("x_mm: 4000", "x_mm: true", "anchors[1].x_mm", 4, "expected a number"),
+        ("x_mm: 4000", "x_mm: four", "anchors[1].x_mm", 4, "expected a number (mm)"),
+        ("x_mm: 4000", "x_mm: true", "anchors[1].x_mm", 4, "expected a number (mm)"),
         ("{id: 1,", "{id: 1.5,", "anchors[0].id", 3, "expected an integer"),
         ("radio_id: 9", "radio_id: '9'", "rover.radio_id", 6, "expected an integer"),
         ("name: test", "name: [a]", "name", 1, "expected a non-empty string"),
+        ("name: test", "name: '  '", "name", 1, "expected a non-empty string"),
         ("antenna_height_mm: 200", "antenna_height_mm: .inf", "rover.antenna_height_mm", 6,
-         "finite"),
+         "expected a finite number (mm); got float inf"),
     ],
 )
 def test_wrong_types(old: str, new: str, field: str, line: int, text: str) -> None:
     issue = only_issue(GOOD.replace(old, new))
     assert (issue.field, issue.line) == (field, line)
     assert text in issue.message
+
+
+def test_a_boundary_point_that_is_not_a_number_names_the_point_and_the_unit() -> None:
+    issue = only_issue(GOOD + "boundary_mm: [[-1000, -1000], [5000, wide], [0, 4000]]\n")
+    assert (issue.field, issue.line) == ("boundary_mm[1]", 7)
+    assert issue.message == "expected a number (mm); got str 'wide'"
+
+
+def test_a_misspelt_key_gets_a_suggestion_as_in_the_other_config_files() -> None:
+    issue = only_issue(GOOD.replace("radio_id: 9", "radio_idd: 9, radio_id: 9"))
+    assert issue.field == "rover.radio_idd"
+    assert "did you mean 'radio_id'?" in issue.message
 
 
 def test_anchors_must_be_a_list_of_mappings() -> None:

@@ -19,7 +19,8 @@ pseudo-terminals by the simulator's pty bridge (``python -m rover_tui.sim.cli``)
 another process, the motors written to a fake sysfs tree the bridge mirrors into the
 world, and this process as the operator on a third pty (transparent XBee). A ~30 s
 straight mission; the runner's CPU (the scheduler's per-thread sums from /proc) over the
-mission's wall time is its share of one core (the bar). With it, from the run log: control
+mission's wall time is its share of one core; the bar takes the median of three such runs
+(one with ``--quick``). With it, from the run log: control
 ticks/s and ranges/s in that window. For comparison: a 40 cm square (four stops and four
 turns, where the executor asks for 50 Hz ticks), the straight mission with
 ``ranging.schedule: reply`` (a request on every reply, the radio's rate, one more wake-up
@@ -499,7 +500,11 @@ def main() -> int:
     agg = table(rows)
     print(f"\nPart 2: runner cost in --speed realtime, PII 5, IMU 100 Hz, ~{seconds:.0f} s "
           "mission")
-    split = split_process_cost(seconds)
+    # The bar's figure: the median of three runs. This VM's figure moves ~15 % from one
+    # run to the next and more over an hour; one run is not a measurement.
+    straight = sorted((split_process_cost(seconds) for _ in range(1 if args.quick else 3)),
+                      key=lambda r: r["cpu_pct"])
+    split = straight[len(straight) // 2]
     square = split_process_cost(seconds, turns=True)
     reply = split_process_cost(seconds, extra_config="ranging: {schedule: reply}\n")
     inproc = in_process_cost(seconds)
@@ -508,6 +513,9 @@ def main() -> int:
           f"start-up (spawn to first heartbeat) {split['startup_s']:.2f} s; "
           f"peak RSS {split['rss_mb']:.1f} MB; {split['ticks_s']:.1f} ticks/s, "
           f"{split['ranges_s']:.1f} ranges/s")
+    if len(straight) > 1:
+        runs = ", ".join(f"{r['cpu_pct']:.2f}" for r in straight)
+        print(f"  (the median of {len(straight)} runs: {runs} %)")
     print(f"  the same on a 40 cm square (4 stops, 4 turns: more fine ticks): "
           f"{square['cpu_pct']:.2f} % of one core over {square['wall_s']:.1f} s; "
           f"{square['ticks_s']:.1f} ticks/s, {square['ranges_s']:.1f} ranges/s")
@@ -531,7 +539,7 @@ def main() -> int:
         print(f"  {'PASS' if ok else 'FAIL'}  {text}: {value}")
     for f in failures:
         print(f"  failed run: {f}")
-    print(json.dumps({"part1": agg, "split": split, "split_square": square, "split_reply": reply,
+    print(json.dumps({"part1": agg, "split": split, "split_runs": straight, "split_square": square, "split_reply": reply,
                       "in_process": inproc}))
     return 0 if all(ok for _, ok, _ in bars) else 1
 

@@ -51,6 +51,10 @@ def mission_limit_s(plan: Plan, rover: RoverConfig) -> float:
     return sum(ex.timeout_s(leg) for leg in plan.legs) + 120.0
 
 
+SERVED_TRACE_S = 60.0
+"""Truth trace kept by a simulated rover serving a host (``host_port``), in seconds."""
+
+
 def build(site: Site, sim: SimConfig, rover: RoverConfig, *, mission: Mission | None = None,
           key: bytes | None = None, log_path: str | Path | None = None,
           speed: float | None = None, host_port: Any = None,
@@ -66,7 +70,9 @@ def build(site: Site, sim: SimConfig, rover: RoverConfig, *, mission: Mission | 
         plan = plan_path(mission, start or sim.start_pose, site=site)
         mission = dataclasses.replace(mission, start=plan.start)
     where = start or sim.start or (plan.start if plan is not None else None) or sim.start_pose
-    rig = SimRig(sim, site, where)
+    # A mission run is scored on its whole truth trace; a served rover is never scored
+    # (and may serve for days): it keeps the last minute.
+    rig = SimRig(sim, site, where, trace_keep_s=None if mission is not None else SERVED_TRACE_S)
     key = key if key is not None else secrets.token_bytes(32)
     log = RunLog(str(log_path).replace("{boot}", "sim")) if log_path else None
     boot = new_boot_id()

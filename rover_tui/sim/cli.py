@@ -50,8 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"rover-sim: {exc}", file=sys.stderr)
         return 2
+    # The whole truth trace only when it is to be written: a bridge may run for days.
     bridge = serve_on_ptys(config, site, args.start, sysfs_root=args.sysfs,
-                           link_dir=args.link_dir)
+                           link_dir=args.link_dir, trace_keep_s=None if args.trace else 60.0)
     done = threading.Event()
     try:
         done.wait(args.duration)

@@ -205,10 +205,12 @@ def serve_on_ptys(
     sysfs_root: str | Path | None = None,
     link_dir: str | Path | None = None,
     out: TextIO | None = None,
+    trace_keep_s: float | None = None,
 ) -> PtyBridge:
     """Build a rig, serve it on ptys (a fake sysfs tree is created if missing), print the
-    paths as ``rcm: /dev/pts/N`` lines, and return the running bridge (``stop()`` it)."""
-    rig = SimRig(config, site, start)
+    paths as ``rcm: /dev/pts/N`` lines, and return the running bridge (``stop()`` it).
+    ``trace_keep_s``: the truth trace's window (None: the whole run)."""
+    rig = SimRig(config, site, start, trace_keep_s=trace_keep_s)
     if sysfs_root is not None and not (Path(sysfs_root) / "sys/class/pwm").exists():
         make_fake_sysfs(sysfs_root)
     bridge = PtyBridge(rig, sysfs_root=sysfs_root, link_dir=link_dir).start()

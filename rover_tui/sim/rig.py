@@ -44,12 +44,14 @@ class SimRig:
         start: Pose2D | None = None,
         *,
         start_s: float = 0.0,
+        trace_keep_s: float | None = None,
     ) -> None:
         self.config = config = config if config is not None else SimConfig()
         check_against_site(config, site)
         self.site = site
         self.clock = VirtualClock(start_s)
-        self.world = SimWorld(site, config, start or config.start_pose, self.clock)
+        self.world = SimWorld(site, config, start or config.start_pose, self.clock,
+                              trace_keep_s=trace_keep_s)
         bank = NoiseBank(config.seed)
         self.rcm = SimRcm(config, site, self.world, bank=bank, power_on_s=start_s)
         self.imu = SimMti(config, self.world, bank=bank, power_on_s=start_s)

@@ -18,6 +18,8 @@ from numpy.typing import NDArray
 from rover_tui.nav.geometry import wrap_angle
 from rover_tui.nav.types import Pose2D
 
+_PRUNE_EVERY = 4096  # samples between two cuts of a bounded trace
+
 
 @dataclass(frozen=True, slots=True)
 class TruthSample:
@@ -32,13 +34,22 @@ class TruthSample:
 
 
 class TruthTrace:
-    """Samples in time order (equal times allowed: a command sample follows a grid one)."""
+    """Samples in time order (equal times allowed: a command sample follows a grid one).
 
-    __slots__ = ("_samples", "_times")
+    ``keep_s``: keep only about the last ``keep_s`` seconds (None: everything). A mission
+    run is scored on its whole trace; a simulated rover serving the TUI for a day is not
+    scored, and a whole trace would grow by ~15 MB an hour of simulated time."""
 
-    def __init__(self, samples: list[TruthSample] | None = None) -> None:
+    __slots__ = ("_prune_at", "_samples", "_times", "keep_s")
+
+    def __init__(self, samples: list[TruthSample] | None = None, *,
+                 keep_s: float | None = None) -> None:
+        if keep_s is not None and not keep_s >= 0.0:
+            raise ValueError(f"keep_s must be >= 0 or None; got {keep_s}")
+        self.keep_s = keep_s
         self._samples: list[TruthSample] = []
         self._times: list[float] = []
+        self._prune_at = _PRUNE_EVERY
         for s in samples or ():
             self.append(s)
 
@@ -49,6 +60,12 @@ class TruthTrace:
             )
         self._samples.append(sample)
         self._times.append(sample.t_s)
+        if self.keep_s is not None and len(self._times) > self._prune_at:
+            # Cut in blocks, not per sample: a cut moves the whole list.
+            cut = bisect.bisect_left(self._times, sample.t_s - self.keep_s)
+            del self._samples[:cut]
+            del self._times[:cut]
+            self._prune_at = len(self._times) + _PRUNE_EVERY
 
     def __len__(self) -> int:
         return len(self._samples)

@@ -95,6 +95,7 @@ class SimWorld:
         *,
         max_step_s: float = 0.02,
         history_s: float = 5.0,
+        trace_keep_s: float | None = None,
     ) -> None:
         self.site = site
         self.config = config
@@ -124,7 +125,7 @@ class SimWorld:
         self._times: list[float] = [t0]
         self._prune_at = 4096
         self._cp_end = self._end_of(cp)
-        self.trace = TruthTrace()
+        self.trace = TruthTrace(keep_s=trace_keep_s)  # None: the whole run, for scoring
         self._grid_k = 0
         self._grid_next = t0
         # advance_to has work (a trace sample or a checkpoint) only from here on

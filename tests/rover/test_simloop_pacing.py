@@ -10,10 +10,11 @@ from collections.abc import Callable
 
 import pytest
 
+from rover_tui.nav.mission import parse_mission
 from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.rover.config import RoverConfig
 from rover_tui.rover.simloop import PACE_SLICE_S
-from rover_tui.rover.simrun import SimRun, build
+from rover_tui.rover.simrun import SERVED_TRACE_S, SimRun, build
 from rover_tui.sim.config import SimConfig
 from tests.rover.helpers import KEY, mission
 
@@ -137,3 +138,13 @@ def test_a_host_port_that_fails_select_is_waited_out_not_spun_on() -> None:
     run.loop.run(1.0)  # one second of virtual time, paced at real time
     assert run.rig.now_s >= 1.0 and wall.clock() - start >= 0.99
     assert len(selects) <= 20  # slices of up to 0.1 s, not a spin until the wall clock moves
+
+
+def test_a_served_rover_keeps_a_minute_of_truth_and_a_mission_run_all_of_it() -> None:
+    served = build(DEFAULT_SITE, SimConfig(seed=1), RoverConfig(), key=KEY,
+                   host_port=QuietHostPort())
+    assert served.rig.trace.keep_s == SERVED_TRACE_S  # it may serve a TUI for days
+    mission = parse_mission("name: m\nstart: {x_cm: 0, y_cm: 100, heading_deg: 90}\n"
+                            "steps:\n  - forward: 10\n")
+    scored = build(DEFAULT_SITE, SimConfig(seed=1), RoverConfig(), key=KEY, mission=mission)
+    assert scored.rig.trace.keep_s is None

@@ -149,6 +149,19 @@ def test_truth_trace_grid_and_commands() -> None:
     assert w.wheel_command == STOP and w.motor_pwm_pct == (0.0, 0.0, 0.0, 0.0)
 
 
+def test_a_bounded_truth_trace_keeps_its_window_and_drops_the_rest_in_blocks() -> None:
+    clock = VirtualClock()
+    w = SimWorld(DEFAULT_SITE, CLEAN, ORIGIN, clock, trace_keep_s=30.0)
+    for _ in range(60):  # an hour at the 0.05 s grid: 72000 samples unbounded
+        drive(clock, w, WheelCommand(40.0, 40.0), 30.0)
+        drive(clock, w, STOP, 30.0)
+    assert 30.0 / 0.05 <= len(w.trace) <= 30.0 / 0.05 + 4096 + 2
+    assert w.trace[-1].t_s == pytest.approx(3600.0)
+    assert w.trace[0].t_s <= 3600.0 - 30.0  # the whole window is there
+    _, whole = world()
+    assert whole.trace.keep_s is None  # the default: a run scored on all of it
+
+
 def test_history_and_never_rewinding() -> None:
     clock, w = world()
     w.set_wheels(WheelCommand(70.0, 50.0))

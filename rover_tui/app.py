@@ -52,12 +52,8 @@ _CONFIRM = {
                                      "resumed, only started again."), "Abort"),
     "reset": ("Reset the rover?", ("This clears a latched e-stop or fault. Make sure the "
                                    "rover and the people around it are safe."), "Reset"),
-    "quit": ("Quit while a mission is running?", (
-        "The rover carries on without this link: once it notices the link is lost it does "
-        "what its safety.on_link_lost setting says, continue (the default: it drives the "
-        "mission unsupervised) or pause. Pause (p), abort (a) or e-stop (f12) it first "
-        "to be safe."), "Quit anyway"),
 }
+_QUIT = ("Quit while a mission is running?", "Quit anyway")  # the text: view.quit_warning
 LinkFactory = Callable[["RoverApp"], OperatorLink]
 
 
@@ -220,11 +216,13 @@ class RoverApp(App[None]):
 
     async def action_quit(self) -> None:
         """ctrl+q: at once, unless the rover is running a mission (then confirmed)."""
-        if self.link is not None and self.link.view(self._clock()).mission_under_way:
+        view = self.link.view(self._clock()) if self.link is not None else None
+        if view is not None and view.mission_under_way:
             if not self._asking_quit:
                 self._asking_quit = True
-                question, detail, yes = _CONFIRM["quit"]
-                self.push_screen(ConfirmDialog(question, detail, yes_label=yes), self._quit)
+                question, yes = _QUIT
+                self.push_screen(ConfirmDialog(question, view.quit_warning, yes_label=yes),
+                                 self._quit)
             return
         self.exit()
 

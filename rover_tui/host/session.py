@@ -18,8 +18,9 @@ The session owns the endpoint, the port's state, the e-stop latch, the event log
 dispatch of endpoint events; the parts that need none of that sit beside it, each in its
 own module: ``session_requests`` (what became of each command, parameter write and the
 upload), ``session_history`` (the bounded track, fixes and per-anchor records),
-``session_auth`` (refused frames both ways, logged sparingly) and ``session_view`` (the
-pure translation of all that into the view's link panel, telemetry and alarms).
+``session_auth`` (refused frames both ways, logged sparingly), ``session_link_lost`` (the
+rover's ``safety.on_link_lost``, asked once per rover boot) and ``session_view`` (the pure
+translation of all that into the view's link panel, telemetry and alarms).
 ``HistoryLimits`` is re-exported here.
 
 Nothing the operator typed lives here (the Mission screen owns its buffer), so a link drop
@@ -35,6 +36,7 @@ from importlib.metadata import version
 from rover_tui.errors import RoverError
 from rover_tui.host.session_auth import AuthWatch
 from rover_tui.host.session_history import HistoryLimits, TrackHistory
+from rover_tui.host.session_link_lost import LinkLostSetting
 from rover_tui.host.session_requests import RequestBook
 from rover_tui.host.session_view import alarms, link_view, telemetry_view
 from rover_tui.host.view import (
@@ -130,6 +132,7 @@ class HostSession:
         self._estop_request: int | None = None
         self._radio_tx_failures = 0
         self._auth = AuthWatch(self._log)
+        self._link_lost = LinkLostSetting(self._log)  # the rover's safety.on_link_lost
         self._fault_text = ""
 
     # --- Read-only state -------------------------------------------------------------
@@ -373,7 +376,8 @@ class HostSession:
             elif isinstance(ev, CommandFailed):
                 self._on_failed(ev, now_s)
             elif isinstance(ev, (ParamAcked, ParamValueReceived)):
-                self._book.on_param(ev, now_s)
+                if not self._link_lost.on_param(ev, now_s):
+                    self._book.on_param(ev, now_s)
             elif isinstance(ev, UploadProgress):
                 self._book.on_upload_progress(ev)
             elif isinstance(ev, UploadSucceeded):
@@ -416,6 +420,8 @@ class HostSession:
         self._auth.on_rover_count(hb.auth_failures, now_s)
         if self._estop is EstopStatus.REQUESTED and hb.state is RunState.ESTOPPED:
             self._estop = EstopStatus.ACKED
+        if not self._read_only:  # a replay sends nothing: it would only time out
+            self._link_lost.ask(self._ep, now_s)
 
     def _on_ack(self, ev: CommandAcked, now_s: float) -> None:
         self._book.on_ack(ev, now_s)
@@ -428,6 +434,8 @@ class HostSession:
             self._estop = EstopStatus.NONE
 
     def _on_failed(self, ev: CommandFailed, now_s: float) -> None:
+        if self._link_lost.on_failed(ev):
+            return  # the session's own query: the value stays unknown, nothing to tell
         estop = ev.request_id == self._estop_request
         self._book.on_failed(ev, now_s, retried=estop and self._estop is EstopStatus.REQUESTED)
         if estop:
@@ -440,6 +448,7 @@ class HostSession:
             self._estop = EstopStatus.NONE
         self._estop_request = None
         self._auth.rover_rebooted()
+        self._link_lost.rover_rebooted()
         self._history.clear_anchors()
         self._book.rover_rebooted()
 
@@ -480,4 +489,5 @@ class HostSession:
                           fault_text=self._fault_text,
                           rover_refused=self._auth.rover_refused_recently(now_s)),
             read_only=self._read_only,
+            on_link_lost=self._link_lost.value,
         )

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import Literal
 
 from rover_tui.link.hostlink import LogLevel, RangeVerdict, Reason, TelemetryFlags
 from rover_tui.link.rcm import LedFlags, led_flag_names
@@ -29,6 +30,7 @@ __all__ = [
     "EstopStatus",
     "EventRow",
     "EventSource",
+    "LinkLostAction",
     "LinkView",
     "RoverView",
     "TelemetryView",
@@ -37,6 +39,7 @@ __all__ = [
     "flag_words",
     "led_short",
     "led_words",
+    "quit_warning",
     "reason_text",
     "state_word",
     "verdict_accepted",
@@ -135,6 +138,33 @@ def state_word(state: RunState | None) -> str:
 def _ago(age_s: float | None, form: str) -> str:
     """``form`` with ``3.2 s ago`` in it, "" when the age is unknown."""
     return "" if age_s is None else form.format(f"{age_s:.1f} s ago")
+
+
+LinkLostAction = Literal["continue", "pause"]
+"""What the rover does with a running mission when it loses the host link: its
+``safety.on_link_lost`` (the link parameter ``safety.link_lost_pause``, 1 pause)."""
+
+_QUIT_WARNING = {
+    None: ("The rover carries on without this link: once it notices the link is lost it "
+           "does what its safety.on_link_lost setting says, continue (the default: it drives "
+           "the mission unsupervised) or pause."),
+    "continue": ("The rover carries on without this link: its safety.on_link_lost is "
+                 "continue, so a running mission keeps driving with no operator watching "
+                 "and no e-stop from here."),
+    "pause": ("The rover carries on without this link until it notices the link is lost "
+              "(its link timeout): its safety.on_link_lost is pause, so it then pauses a "
+              "running mission and waits for an operator."),
+}
+_SAFE_FIRST = " Pause (p), abort (a) or e-stop (f12) it first to be safe."
+_WHILE_LOST = {"continue": "rover drives on (on_link_lost: continue)",
+               "pause": "rover pauses (on_link_lost: pause)"}
+"""The stale note's second line, short enough for the 42-column state panel."""
+
+
+def quit_warning(on_link_lost: LinkLostAction | None) -> str:
+    """What quitting during a mission leaves behind: the rover's ``on_link_lost`` when it
+    told us, else both possible behaviours."""
+    return _QUIT_WARNING[on_link_lost] + _SAFE_FIRST
 
 
 def reason_text(reason: Reason, text: str = "") -> str:
@@ -383,6 +413,7 @@ class RoverView:
     estop: EstopStatus
     alarms: tuple[Alarm, ...]
     read_only: bool = False
+    on_link_lost: LinkLostAction | None = None  # as the rover said this boot; None: unknown
 
     @property
     def state_text(self) -> str:
@@ -413,12 +444,22 @@ class RoverView:
 
     @property
     def stale_note(self) -> str:
-        """A panel's warning line while ``stale`` (``LAST KNOWN 3.2 s ago · link lost``),
-        "" while live."""
+        """A panel's warning while ``stale`` (``LAST KNOWN 3.2 s ago · link lost``), "" while
+        live. When the last known state is RUNNING and the rover's ``on_link_lost`` is
+        known, a second line says what it does meanwhile (``rover drives on
+        (on_link_lost: continue)``)."""
         alarm = self.alarm(AlarmKind.LINK_LOST)
         if not self.stale or alarm is None:
             return ""
-        return f"LAST KNOWN{_ago(self.data_age_s, ' {}')} · {alarm.title.lower()}"
+        note = f"LAST KNOWN{_ago(self.data_age_s, ' {}')} · {alarm.title.lower()}"
+        if self.state is RunState.RUNNING and self.on_link_lost is not None:
+            note += "\n" + _WHILE_LOST[self.on_link_lost]
+        return note
+
+    @property
+    def quit_warning(self) -> str:
+        """The quit confirmation's text while ``mission_under_way`` (``quit_warning()``)."""
+        return quit_warning(self.on_link_lost)
 
     @property
     def can_command(self) -> bool:

@@ -2,7 +2,8 @@
 
 ``FakeRover`` is a real ``RoverEndpoint`` (so every byte is the protocol's) driving a toy
 executor on a virtual clock: it accepts valid plans, runs START/PAUSE/RESUME/ABORT/ESTOP/
-RESET, drives the planned legs at a fixed speed, and streams telemetry, per-anchor ranges
+RESET, answers parameter reads from ``params`` (an unknown name is refused, as the runner
+does), drives the planned legs at a fixed speed, and streams telemetry, per-anchor ranges
 (one anchor reported NLOS) and log events. ``Wire`` joins it to a ``HostSession`` through
 an in-memory link that can drop either direction or tamper with host frames. Everything is
 deterministic: fixed boot id, fixed host counter offset, no randomness.
@@ -29,6 +30,7 @@ from rover_tui.link.hostlink import (
 from rover_tui.link.hostlink_host import COUNTER_RESTART_MARGIN
 from rover_tui.link.hostlink_session import (
     CommandReceived,
+    ParamGetRequested,
     ParamSetRequested,
     PlanReceived,
     RoverEndpoint,
@@ -74,7 +76,10 @@ class FakeRover:
     heading_rad: float = 0.0
     leg: int = 0
     leg_done_m: float = 0.0
-    params: dict[str, float] = field(default_factory=dict)
+    params: dict[str, float] = field(default_factory=dict)  # sets land here, gets read it
+    # (a name not in it is refused, as the runner refuses one it does not know)
+    answer_gets: bool = True  # False: get requests go unanswered (they time out)
+    gets: list[str] = field(default_factory=list)  # every parameter name asked for
     commands: list[OperatorCommand] = field(default_factory=list)
     _next_tel_s: float = 0.0
     _next_rng_s: float = 0.0
@@ -122,6 +127,15 @@ class FakeRover:
         elif isinstance(ev, ParamSetRequested):
             self.params[ev.name] = ev.value
             self.ep.ack_command(ev.request_id, True, now_s=now_s)
+        elif isinstance(ev, ParamGetRequested):
+            self.gets.append(ev.name)
+            if not self.answer_gets:
+                return
+            if ev.name in self.params:
+                self.ep.reply_param(ev.request_id, ev.name, self.params[ev.name], now_s=now_s)
+            else:
+                self.ep.ack_command(ev.request_id, False, Reason.UNKNOWN_PARAM,
+                                    f"no parameter {ev.name!r}", now_s=now_s)
 
     def _command(self, cmd: OperatorCommand, now_s: float) -> tuple[bool, Reason]:
         s = self.state

@@ -186,3 +186,17 @@ async def test_link_loss_is_shown_at_once_and_recovers(tmp_path: Path) -> None:
         assert control.opens >= 2
         codes = [e.code for e in app.view.events]  # type: ignore[union-attr]
         assert "PORT.LOST" in codes and codes.count("PORT.OPEN") >= 2
+
+
+async def test_the_simulated_rover_tells_the_app_its_on_link_lost(tmp_path: Path) -> None:
+    """The real runner answers safety.link_lost_pause (sim config: continue, the default)."""
+    app = make_app(tmp_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await connected(pilot, app)
+        await wait_until(pilot, lambda: app.view is not None
+                         and app.view.on_link_lost == "continue", "the rover's answer", 3.0)
+        view = app.view
+        assert view is not None and view.last_command is None  # not the operator's request
+        assert [e.text for e in view.events if e.code == "ON_LINK_LOST"] == [
+            "on link loss the rover continues its mission (safety.on_link_lost: continue)"]
+        assert "is continue" in view.quit_warning

@@ -19,7 +19,7 @@ from rover_tui.commands import OperatorCommands, commands_for
 from rover_tui.host.connection import Connection
 from rover_tui.host.operator import OperatorLink
 from rover_tui.host.session import HostSession
-from rover_tui.host.view import AlarmKind, EstopStatus, RoverView
+from rover_tui.host.view import AlarmKind, EstopStatus, LinkLostAction, RoverView
 from rover_tui.link.transport import LinkState
 from rover_tui.messages import LinkData, PortState
 from rover_tui.nav.mission import Mission
@@ -156,22 +156,26 @@ class RecordingSession(HostSession):
 
 class ScriptedLink(OperatorLink):
     """A silent link whose view says a rover is heard (the Live keys are enabled) and
-    reports ``state``: the view is what the screens and the app decide on."""
+    reports ``state`` (and the rover's ``on_link_lost``): the view is what the screens and
+    the app decide on."""
 
     state: RunState | None = RunState.IDLE
+    on_link_lost: LinkLostAction | None = None
 
     def view(self, now_s: float) -> RoverView:
         view = super().view(now_s)
-        return dataclasses.replace(view, state=self.state,
+        return dataclasses.replace(view, state=self.state, on_link_lost=self.on_link_lost,
                                    link=dataclasses.replace(view.link, ready=True))
 
 
-def scripted(state: RunState | None = RunState.IDLE) -> Callable[[RoverApp], OperatorLink]:
+def scripted(state: RunState | None = RunState.IDLE,
+             on_link_lost: LinkLostAction | None = None) -> Callable[[RoverApp], OperatorLink]:
     def factory(app: RoverApp) -> OperatorLink:
         link = ScriptedLink(RecordingSession(), lambda url: Connection(
             url, on_bytes=lambda d, t: app.post_message(LinkData(d, t)),
             on_state=lambda s, det, t: app.post_message(PortState(s, det, t))), url="loop://")
         link.state = state
+        link.on_link_lost = on_link_lost
         return link
     return factory
 
@@ -258,17 +262,23 @@ async def test_live_upload_sends_the_editors_valid_mission(tmp_path: Path) -> No
 
 # ---------------------------------------------------------------------------- quitting
 
+async def _quit_dialog(app: RoverApp, pilot: Pilot[None]) -> tuple[ConfirmDialog, str]:
+    """ctrl+q: the confirmation that must come up (the app still running), and its text."""
+    await pilot.pause()
+    await pilot.press("ctrl+q")
+    await pilot.pause()
+    dialog = app.screen
+    assert isinstance(dialog, ConfirmDialog) and app.is_running
+    return dialog, " ".join(" ".join(str(label.render()).split())
+                            for label in dialog.query(Label))
+
+
 @pytest.mark.parametrize("state", [RunState.RUNNING, RunState.PAUSED])
 async def test_quit_while_a_mission_is_under_way_asks_first(tmp_path: Path,
                                                           state: RunState) -> None:
     app = make_app(tmp_path, key=KEY, link_factory=scripted(state))
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.pause()
-        await pilot.press("ctrl+q")
-        await pilot.pause()
-        dialog = app.screen
-        assert isinstance(dialog, ConfirmDialog) and app.is_running
-        text = " ".join(str(label.render()) for label in dialog.query(Label))
+        dialog, text = await _quit_dialog(app, pilot)
         assert "mission is running" in text and "safety.on_link_lost" in text
         assert "continue" in text and "pause" in text
         assert app.focused is dialog.query_one("#no"), "the safe answer has the focus"
@@ -285,6 +295,23 @@ async def test_quit_while_a_mission_is_under_way_asks_first(tmp_path: Path,
         await pilot.click("#yes")
         await pilot.pause()
         assert not app.is_running
+
+
+@pytest.mark.parametrize(("on_link_lost", "says", "not_said"), [
+    ("continue", "its safety.on_link_lost is continue, so a running mission keeps driving",
+     "or pause"),
+    ("pause", "its safety.on_link_lost is pause, so it then pauses a running mission",
+     "continue"),
+])
+async def test_quit_dialog_names_what_the_rover_does_when_it_told_us(
+        tmp_path: Path, on_link_lost: LinkLostAction, says: str, not_said: str) -> None:
+    app = make_app(tmp_path, key=KEY, link_factory=scripted(RunState.RUNNING, on_link_lost))
+    async with app.run_test(size=SIZE) as pilot:
+        _, text = await _quit_dialog(app, pilot)
+        assert "mission is running" in text and says in text and not_said not in text
+        await pilot.press("enter")  # the focused button: stay
+        await pilot.pause()
+        assert isinstance(app.screen, LiveScreen) and app.is_running
 
 
 @pytest.mark.parametrize("state", [None, RunState.IDLE, RunState.LOADED, RunState.COMPLETED,

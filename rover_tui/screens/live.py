@@ -55,6 +55,13 @@ PLOT_MAX_POINTS = 600
 """The plot draws at most about this many track points and as many fixes."""
 PLOT_INTERVAL_S = 0.5
 """The trajectory plot is redrawn at most this often (2 Hz: a rover moves ~4 cm)."""
+SMALL_COLS = 80
+"""Below this width (a terminal smaller than the 80×24 the screen is laid out for) the
+mission and link panels sit side by side, the link panel in its narrow form, above the
+plot, which is left out below ``TALL_ROWS``."""
+SHORT_ROWS = 24
+"""Below this height the top panels take the rows their text needs, the event log the
+rest (what does not fit is the event log's, not the link panel's)."""
 TALL_ROWS = 32
 """From this height every panel has a border and the link panel its long form."""
 XTALL_ROWS = 44
@@ -79,9 +86,9 @@ class LiveScreen(EstopFirst[None]):
 
     CSS_PATH = "live.tcss"
     HORIZONTAL_BREAKPOINTS = [  # noqa: RUF012
-        (0, "-narrow"), (WIDE_COLS, "-wide"), (XWIDE_COLS, "-xwide")]
+        (0, "-xnarrow"), (SMALL_COLS, "-narrow"), (WIDE_COLS, "-wide"), (XWIDE_COLS, "-xwide")]
     VERTICAL_BREAKPOINTS = [  # noqa: RUF012
-        (0, "-short"), (TALL_ROWS, "-tall"), (XTALL_ROWS, "-xtall")]
+        (0, "-xshort"), (SHORT_ROWS, "-short"), (TALL_ROWS, "-tall"), (XTALL_ROWS, "-xtall")]
 
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("u", "upload", "Upload", id="live.upload",
@@ -190,7 +197,8 @@ class LiveScreen(EstopFirst[None]):
         short = self.size.height < TALL_ROWS
         detail = self.size.height >= XTALL_ROWS
         self.query_one("#state", StatePanel).show(view, heading=narrow, detail=detail)
-        self.query_one("#link", LinkHealth).show(view.link, compact=short, detail=detail)
+        self.query_one("#link", LinkHealth).show(view.link, compact=short, detail=detail,
+                                                 column=self.size.width < SMALL_COLS)
         large = detail and self.size.width >= XWIDE_COLS
         self.query_one("#compass", Compass).show(view.telemetry, large=large)
         self.query_one("#ranges", RangeTable).show(view.anchors, compact=narrow)

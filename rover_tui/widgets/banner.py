@@ -7,8 +7,10 @@ fault, authentication) it grows to one line per alarm on an error background, ea
 starting with a glyph and an upper-case title, so it is impossible to miss and also reads
 in a monochrome terminal. While the link is lost the state reads ``last known: RUNNING
 (3.2 s ago)`` in italics (``RoverView.state_label``), so a frozen state is not taken for a
-live one, and the link's pulse is left out (the alarm line says what happened). The app
-sets it with ``show(view)`` (attributes down).
+live one, and the link's pulse is left out (the alarm line says what happened). A line
+never wraps: on a narrow terminal it is cut at the end with an ellipsis, so the e-stop
+key, the state and each alarm's title stay in view. The app sets it with ``show(view)``
+(attributes down).
 """
 
 from __future__ import annotations
@@ -62,14 +64,14 @@ def _summary(view: RoverView, prefix: str) -> Text:
 
 
 def banner_text(view: RoverView | None, *, prefix: str = "") -> Text:
-    """The banner's content (one line, plus one per alarm)."""
+    """The banner's content (one line, plus one per alarm). The most important comes
+    first on each line, as a narrow terminal cuts the end off (the widget's CSS: a
+    ``rich`` Text's ``no_wrap`` is not used by a Textual ``Static``)."""
     if view is None:
         text = Text(f" {ESTOP_HINT} ", style="bold reverse")
         text.append(f" {prefix}○ starting", style="bold")
         return text
     text = _summary(view, prefix)
-    text.no_wrap = True
-    text.overflow = "ellipsis"
     for alarm in view.alarms:
         text.append("\n")
         text.append(f"{_GLYPH[alarm.kind]} {alarm.title}", style="bold reverse")
@@ -87,6 +89,8 @@ class StatusBanner(LiveText):
         height: auto;
         max-height: 6;
         padding: 0 1;
+        text-wrap: nowrap;  /* each line stays one line: cut at the end, with an ellipsis */
+        text-overflow: ellipsis;
         background: $panel;
         color: $text;
         &.-state-running { background: $success-darken-2; }

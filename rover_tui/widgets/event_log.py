@@ -10,6 +10,7 @@ warnings and errors are coloured.
 from __future__ import annotations
 
 from rich.text import Text
+from textual.events import Resize
 from textual.widgets import RichLog
 
 from rover_tui.host.view import EventRow, EventSource
@@ -49,6 +50,13 @@ class EventLog(RichLog):
                          highlight=False, min_width=40, auto_scroll=True)
         self._last: EventRow | None = None
         self._first: EventRow | None = None
+
+    def on_resize(self, event: Resize) -> None:
+        # The newest row stays in view when the log gets fewer rows (a small terminal),
+        # as it does on every write. Textual calls RichLog's handler too (each class's
+        # in turn): it writes what was deferred, so scroll once that is laid out.
+        if self.auto_scroll:
+            self.call_after_refresh(self.scroll_end, animate=False)
 
     def show(self, rows: tuple[EventRow, ...]) -> None:
         if not rows:

@@ -4,8 +4,9 @@ Transport state and URL, the rover's id, software and protocol version (with a w
 when the major differs), heartbeat age, packet loss, retries, round-trip time, and the
 counters of refused frames (CRC, malformed, authentication on both sides, XBee TX
 failures); with ``detail`` (tall terminals) also the frame counts, the rover's boot id
-and what the transport last said. ``health_text`` is pure, for the tests; the widget only
-shows it.
+and what the transport last said. ``compact_text`` is the two-line form for short
+terminals, ``column_text`` a narrow one-item-a-line form for small ones (beside the
+mission panel). They are pure, for the tests; the widget only shows them.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from rich.text import Text
 from rover_tui.host.view import LinkView
 from rover_tui.widgets.live_text import LiveText
 
-__all__ = ["LinkHealth", "compact_text", "health_text"]
+__all__ = ["LinkHealth", "column_text", "compact_text", "health_text"]
 
 _DETAIL_COLS = 42  # the Live screen's link panel
 
@@ -70,22 +71,47 @@ def health_text(link: LinkView, *, detail: bool = False) -> Text:
     return text
 
 
-def compact_text(link: LinkView) -> Text:
-    """Two lines for short terminals: the pulse, then who and the error counters."""
-    text = Text()
+def _pulse(link: LinkView) -> tuple[str, str, str, str, str]:
+    """(heartbeat age, its style, loss %, its style, rtt) as the short forms show them."""
     age = link.heartbeat_age_s
-    text.append("hb ", style="bold")
-    text.append("none" if age is None else f"{age:.1f} s",
-                style="" if link.link_ok else "bold red")
     loss = 100.0 * link.loss_ratio
-    text.append(f"  loss {loss:.1f} %", style="bold red" if loss >= 5.0 else "")
-    rtt = "-" if link.rtt_s is None else f"{1000 * link.rtt_s:.0f} ms"
-    text.append(f"  retries {link.retries}  rtt {rtt}")
-    who = "rover ?" if link.rover_id is None else f"rover {link.rover_id} {link.rover_software}"
-    text.append(f"\n{who}  ")
+    return ("none" if age is None else f"{age:.1f} s", "" if link.link_ok else "bold red",
+            f"{loss:.1f} %", "bold red" if loss >= 5.0 else "",
+            "-" if link.rtt_s is None else f"{1000 * link.rtt_s:.0f} ms")
+
+
+def _counters(link: LinkView, text: Text, before: str) -> None:
     alarming = link.auth_failures or link.rover_auth_failures
+    text.append(before)
     text.append(f"crc {link.crc_errors} auth {link.auth_failures}/{link.rover_auth_failures}",
                 style="bold red" if alarming else "")
+
+
+def compact_text(link: LinkView) -> Text:
+    """Two lines for short terminals: the pulse, then who and the error counters."""
+    hb, hb_style, loss, loss_style, rtt = _pulse(link)
+    text = Text()
+    text.append("hb ", style="bold")
+    text.append(hb, style=hb_style)
+    text.append(f"  loss {loss}", style=loss_style)
+    text.append(f"  retries {link.retries}  rtt {rtt}")
+    who = "rover ?" if link.rover_id is None else f"rover {link.rover_id} {link.rover_software}"
+    _counters(link, text, f"\n{who}  ")
+    return text
+
+
+def column_text(link: LinkView) -> Text:
+    """Six short lines (at most 16 cells but the rover's software name) for a small
+    terminal, where the panel sits beside the mission panel: the pulse first."""
+    hb, hb_style, loss, loss_style, rtt = _pulse(link)
+    text = Text()
+    for label, value, style in (("hb ", hb, hb_style), ("\nloss ", loss, loss_style),
+                                ("\nretries ", str(link.retries), ""), ("\nrtt ", rtt, "")):
+        text.append(label, style="bold")
+        text.append(value, style=style)
+    text.append("\nrover ", style="bold")
+    text.append("?" if link.rover_id is None else f"{link.rover_id} {link.rover_software}")
+    _counters(link, text, "\n")
     return text
 
 
@@ -99,6 +125,11 @@ class LinkHealth(LiveText):
     }
     """
 
-    def show(self, link: LinkView, *, compact: bool = False, detail: bool = False) -> None:
-        text = compact_text(link) if compact else health_text(link, detail=detail)
+    def show(self, link: LinkView, *, compact: bool = False, detail: bool = False,
+             column: bool = False) -> None:
+        """``column`` (a small terminal) wins over ``compact`` (a short one)."""
+        if column:
+            text = column_text(link)
+        else:
+            text = compact_text(link) if compact else health_text(link, detail=detail)
         self.show_text(text)

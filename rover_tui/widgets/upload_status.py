@@ -138,6 +138,8 @@ class UploadStatusBar(Static):
         height: 1;
         width: 1fr;
         padding: 0 1;
+        text-wrap: nowrap;
+        text-overflow: ellipsis;
         background: $panel;
         color: $text-muted;
         &.-uploading { background: $primary; color: $text; text-style: bold; }

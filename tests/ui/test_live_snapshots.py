@@ -17,6 +17,7 @@ from tests.ui.snapshot_apps.logs_app import make_logs
 WIDE = (120, 40)
 SMALL = (80, 24)
 TALL = (200, 50)
+TINY = (60, 20)
 
 
 async def settle(pilot) -> None:  # type: ignore[no-untyped-def]
@@ -26,9 +27,11 @@ async def settle(pilot) -> None:  # type: ignore[no-untyped-def]
 
 CASES = [("running", WIDE), ("running", SMALL), ("link_lost", WIDE), ("link_lost", SMALL),
          ("estopped", WIDE), ("fault", SMALL), ("paused", WIDE), ("idle", SMALL),
-         ("running", TALL), ("link_lost", TALL), ("saturated", SMALL)]
+         ("running", TALL), ("link_lost", TALL), ("saturated", SMALL), ("running", TINY),
+         ("link_lost", TINY)]
 """``saturated``: the LED flags the simulated P410 reports (LOS and SATURATED within 4.9 m,
-NLOS on one anchor), the widest range table a small site produces."""
+NLOS on one anchor), the widest range table a small site produces. ``TINY``: a terminal
+smaller than 80x24 (the mission and link panels side by side, no plot, a two-row footer)."""
 
 
 @pytest.mark.parametrize(("scenario", "size"), CASES,

@@ -13,6 +13,7 @@ from tests.ui.snapshot_apps import (
     mission_invalid_value,
     mission_light,
     mission_open_dialog,
+    mission_small,
     mission_upload,
     mission_valid,
     mission_yaml_error,
@@ -32,6 +33,17 @@ def test_yaml_error(snap_compare, size: tuple[int, int]) -> None:
         mission_yaml_error.MissionYamlErrorApp(),
         terminal_size=size,
         run_before=mission_yaml_error.run_before,
+    )
+
+
+@pytest.mark.parametrize("case", ["valid", "yaml_error"])
+def test_small_terminal(snap_compare, case: str) -> None:
+    """60x20, with the app's status banner (one line, cut with an ellipsis; a second for
+    the link lost) and the two-row footer."""
+    assert snap_compare(
+        mission_small.MissionSmallApp(case),
+        terminal_size=(60, 20),
+        run_before=mission_small.run_before,
     )
 
 

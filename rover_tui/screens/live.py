@@ -61,7 +61,9 @@ mission and link panels sit side by side, the link panel in its narrow form, abo
 plot, which is left out below ``TALL_ROWS``."""
 SHORT_ROWS = 24
 """Below this height the top panels take the rows their text needs, the event log the
-rest (what does not fit is the event log's, not the link panel's)."""
+rest (what does not fit is the event log's, not the link panel's). From it to
+``XTALL_ROWS`` the top row takes at least about half the screen (the plot beside the
+panels), and more when the panels need it (a link-lost note, a two-row footer)."""
 TALL_ROWS = 32
 """From this height every panel has a border and the link panel its long form."""
 XTALL_ROWS = 44

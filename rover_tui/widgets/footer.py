@@ -7,14 +7,16 @@ binding came last and fell off the right edge of an 80-column terminal. Here:
 - :class:`EstopFirst` (a screen base class) puts the e-stop key at the front of the
   screen's active bindings, so every footer (and the keys panel) shows it first;
 - :class:`OperatorFooter` shows the e-stop key in the error colour, goes compact below
-  :data:`COMPACT_COLS` columns, drops the command-palette hint below :data:`PALETTE_COLS`
-  (ctrl+p still works), and hides the keys that no longer fit whole instead of cutting
-  one in half (they all still work; the footer lists the most important first);
-- below :data:`WRAP_COLS` (a terminal smaller than the 80 columns the screens are laid
-  out for) a footer whose keys do not fit one row takes :data:`MAX_ROWS` rows instead,
-  the keys flowing on in the same order, so the run keys, the upload and the screen keys
-  stay visible; it then also lists the quit key (Textual hides it, and the palette that
-  would show it has no room either), if that costs no extra row.
+  :data:`COMPACT_COLS` columns and drops the command-palette hint below
+  :data:`PALETTE_COLS` (ctrl+p still works);
+- a footer whose keys do not fit one row, at any width (the Mission screen's do not at
+  80 columns), takes :data:`MAX_ROWS` rows instead, the keys flowing on in the same order,
+  so the run keys, the upload and the screen keys stay visible; it then also lists the
+  quit key (Textual hides it, and the palette that would show it has no room either), if
+  that costs no extra row. Keys that fit one row but for the palette hint keep one row
+  and drop the hint: a key is worth more than the hint, the hint less than a row of the
+  screen. Keys that do not fit even two rows are hidden whole, not cut in half (they all
+  still work; the footer lists the most important first).
 
 A modal screen's footer does not see the app's bindings, so a dialog lists
 :data:`ESTOP_BINDING` itself (the app's priority binding does the work).
@@ -42,12 +44,12 @@ __all__ = [
     "ESTOP_KEY",
     "MAX_ROWS",
     "PALETTE_COLS",
-    "WRAP_COLS",
     "EstopFirst",
     "EstopFirstModal",
     "FooterRow",
     "OperatorFooter",
     "estop_first",
+    "fits_one_row",
     "split_rows",
 ]
 
@@ -58,8 +60,6 @@ COMPACT_COLS = 140
 """Below this width the footer keys lose their padding."""
 PALETTE_COLS = 100
 """Below this width the footer does not show the command-palette key."""
-WRAP_COLS = 80
-"""Below this width a footer whose keys do not fit one row takes more rows."""
 MAX_ROWS = 2
 """The most rows a footer takes (what does not fit them is hidden, least important first)."""
 
@@ -113,7 +113,7 @@ class EstopFirstModal(ModalScreen[_R]):
 
 
 class FooterRow(HorizontalGroup):
-    """One row of a footer that takes more than one (below ``WRAP_COLS``)."""
+    """One row of a footer that takes more than one (its keys do not fit one row)."""
 
     DEFAULT_CSS = """
     FooterRow {
@@ -122,9 +122,10 @@ class FooterRow(HorizontalGroup):
     """
 
 
-def _item_width(items: list[Widget]) -> int:
-    """Cells a footer item takes in the compact style (every footer below ``COMPACT_COLS``
-    is compact), with its right margin: a key, or a key group with its label."""
+def _item_width(items: list[Widget], *, compact: bool = True) -> int:
+    """Cells a footer item takes in the compact style (or Textual's roomier one), with its
+    right margin if it has one: a key, or a key group with its label (the same in both
+    styles), or the palette key (always drawn compact, docked right)."""
     key = items[0]
     if isinstance(key, KeyGroup):  # padding-left 1, the keys, margin 1; the label, margin 1
         # (pinned textual: a group's keys wait in _pending_children until it is mounted)
@@ -133,8 +134,20 @@ def _item_width(items: list[Widget]) -> int:
         text = str(label.content) if isinstance(label, FooterLabel) else ""
         return 2 + sum(cell_len(k.key_display) for k in keys) + cell_len(text) + 1
     assert isinstance(key, FooterKey)
-    description = f" {key.description}" if key.description else ""
-    return cell_len(key.key_display) + cell_len(description) + 1
+    shown = cell_len(key.key_display)
+    if key.has_class("-command-palette"):  # "^p palette", its border and a margin or pad
+        return shown + 1 + cell_len(key.description) + 2
+    if not key.description:
+        return shown + 1 if compact else shown
+    if compact:  # "^o Open", margin 1
+        return shown + 1 + cell_len(key.description) + 1
+    return shown + 2 + cell_len(key.description) + 1  # " ^o Open ", no margin
+
+
+def fits_one_row(widths: list[int], width: int, *, compact: bool = True) -> bool:
+    """Whether items of these ``widths`` (``_item_width``) end inside one row of ``width``
+    cells: the last one's right margin (compact style) may fall outside."""
+    return sum(widths) - (1 if compact and widths else 0) <= width
 
 
 def _units(widgets: list[Widget]) -> list[list[Widget]]:
@@ -181,7 +194,7 @@ class OperatorFooter(Footer):
                  show_command_palette: bool = True, compact: bool = False) -> None:
         super().__init__(*children, name=name, id=id, classes=classes, disabled=disabled,
                          show_command_palette=show_command_palette, compact=compact)
-        self._rows_width: int | None = None  # the width the rows were made for (if any)
+        self._composed_width: int | None = None  # the width the keys were laid out for
 
     def _keys(self) -> Iterator[Widget]:
         for widget in super().compose():  # as Footer composes them, the e-stop marked
@@ -201,15 +214,28 @@ class OperatorFooter(Footer):
         return None
 
     def compose(self) -> ComposeResult:
+        if not self._bindings_ready:
+            return  # (Footer shows nothing until then)
         width = self.size.width or self.screen.size.width
-        if width >= WRAP_COLS:
-            self._rows_width = None
-            self.remove_class("-rows")
-            yield from self._keys()
+        self._composed_width = width
+        widgets = list(compose(self, self._keys()))
+        palette = [w for w in widgets if w.has_class("-command-palette")]
+        keys = [w for w in widgets if not w.has_class("-command-palette")]
+        units = _units(keys)
+        compact = width < COMPACT_COLS
+        one_row = [_item_width(u, compact=compact) for u in units]
+        if palette and width >= PALETTE_COLS and fits_one_row(
+                [*one_row, _item_width(palette)], width, compact=compact):
+            self._one_row(compact)
+            yield from widgets  # Textual's footer: the keys, the palette key on the right
             return
-        widgets = [w for w in compose(self, self._keys())
-                   if not w.has_class("-command-palette")]  # no room for it here
-        units = _units(widgets)
+        if fits_one_row(one_row, width, compact=compact):
+            self._one_row(compact)
+            yield from keys  # the palette hint gives way to the keys (ctrl+p still works)
+            return
+        # More than one row: compact (the rows are counted so), no palette hint.
+        self.compact = True
+        self.add_class("-rows")
         widths = [_item_width(u) for u in units]
         rows = split_rows(widths, width)
         quit_key = self._quit_key() if len(rows) > 1 else None
@@ -219,11 +245,6 @@ class OperatorFooter(Footer):
                     [quit_key]) - 1 <= width:
                 units.append([quit_key])
                 rows = more
-        self._rows_width = width
-        self.set_class(len(rows) > 1, "-rows")
-        if len(rows) == 1:
-            yield from widgets
-            return
         start = 0
         for count in rows:
             with FooterRow():
@@ -231,14 +252,19 @@ class OperatorFooter(Footer):
                     yield from unit
             start += count
 
+    def _one_row(self, compact: bool) -> None:
+        self.compact = compact
+        self.remove_class("-rows")
+
     def on_resize(self, event: events.Resize) -> None:
         width = event.size.width
-        self.compact = width < COMPACT_COLS
         self.set_class(width < PALETTE_COLS, "-no-palette")
-        if self._bindings_ready and (width < WRAP_COLS or self._rows_width is not None) and (
-                width != self._rows_width):
-            self.call_after_refresh(self.recompose)  # its rows were made for another width
+        if self._bindings_ready and width != self._composed_width:
+            # Laid out for another width: whether the keys fit one row may have changed.
+            self.compact = width < COMPACT_COLS
+            self.call_after_refresh(self.recompose)
             return
+        self.compact = width < COMPACT_COLS or self.has_class("-rows")
         for child in self.query(".-overflow"):
             child.remove_class("-overflow")
         self.call_after_refresh(self._hide_overflow)

@@ -10,6 +10,7 @@ from typing import Any
 import pytest
 from textual.app import App
 from textual.geometry import Region
+from textual.widget import Widget
 
 from rover_tui.host.replay import LogPlayer, read_log
 from rover_tui.host.view import AnchorRow, RoverView
@@ -18,7 +19,7 @@ from rover_tui.link.transport import LinkState
 from rover_tui.messages import LinkData, PortState
 from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.nav.types import RunState
-from rover_tui.screens.live import PLOT_INTERVAL_S, LiveScreen
+from rover_tui.screens.live import PLOT_INTERVAL_S, TALL_ROWS, LiveScreen
 from rover_tui.widgets.banner import StatusBanner, banner_text
 from rover_tui.widgets.compass import LARGE, gauge_lines
 from rover_tui.widgets.event_log import EventLog, event_line
@@ -29,8 +30,10 @@ from rover_tui.widgets.replay_bar import ReplayStatus, replay_text
 from rover_tui.widgets.site_plot import SitePlot
 from rover_tui.widgets.state_panel import StatePanel, state_text
 from tests.host.fake_rover import KEY
+from tests.ui.snapshot_apps.live_app import LiveApp
 from tests.ui.snapshot_apps.live_data import SCENARIOS, view_in, wire_in
 from tests.ui.snapshot_apps.logs_app import make_logs
+from tests.ui.test_small_terminal import check_panels_shown
 
 
 class Host(App[None]):
@@ -148,6 +151,48 @@ async def test_after_the_link_is_lost_state_and_telemetry_read_as_last_known(
         app.live.show(live)
         await pilot.pause()
         assert not app.live.has_class("-stale")
+
+
+def _drawn(widget: Widget) -> str:
+    """The widget's lines as it draws them (its border and title included)."""
+    return "\n".join(strip.text for strip in widget.render_lines(Region(0, 0, *widget.outer_size)))
+
+
+def _flat(text: str) -> str:
+    """``text`` without spaces, line breaks and side borders: a line that wraps in a
+    narrow panel is still found whole."""
+    return "".join(text.replace("│", " ").split())
+
+
+PANEL_SIZES = [(80, 24), (120, 40), (80, 32), (100, 28)]
+
+
+@pytest.mark.parametrize("size", PANEL_SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.parametrize("scenario", ["link_lost_continue", "link_lost", "running"])
+async def test_the_mission_and_link_panels_show_every_line(
+        views: dict[str, RoverView], scenario: str, size: tuple[int, int]) -> None:
+    """While the link is lost during a running mission, from a rover that told us its
+    on_link_lost, the mission panel's note has a second line (what the rover does
+    meanwhile): the link panel under it still shows its last line (the rover, the error
+    counters), the range table every anchor, at 80x24 too; the event log gives up rows."""
+    view = views[scenario]
+    app = LiveApp(view)  # the real footer keys
+    async with app.run_test(size=size) as pilot:
+        await pilot.pause()
+        await pilot.pause()
+        screen = app.screen
+        assert isinstance(screen, LiveScreen)
+        check_panels_shown(screen, ("#banner", "#state", "#link", "#ranges"))
+        state, link = _drawn(screen.query_one("#state")), _drawn(screen.query_one("#link"))
+        for line in view.stale_note.splitlines():
+            assert line in state, f"note line {line!r} not shown"
+        if scenario == "link_lost_continue":
+            assert "rover drives on (on_link_lost: continue)" in state
+        text = compact_text(view.link) if size[1] < TALL_ROWS else health_text(view.link)
+        for line in text.plain.splitlines():  # (80-109 columns: the errors line wraps)
+            assert _flat(line) in _flat(link), f"link line {line!r} not shown"
+        ranges = _drawn(screen.query_one("#range-text"))
+        assert [r.split()[0] for r in ranges.splitlines()[1:]] == ["101", "103", "106!"]
 
 
 def _calm(view: RoverView) -> RoverView:

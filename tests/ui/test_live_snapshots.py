@@ -28,10 +28,12 @@ async def settle(pilot) -> None:  # type: ignore[no-untyped-def]
 CASES = [("running", WIDE), ("running", SMALL), ("link_lost", WIDE), ("link_lost", SMALL),
          ("estopped", WIDE), ("fault", SMALL), ("paused", WIDE), ("idle", SMALL),
          ("running", TALL), ("link_lost", TALL), ("saturated", SMALL), ("running", TINY),
-         ("link_lost", TINY)]
+         ("link_lost", TINY), ("link_lost_continue", SMALL), ("link_lost_continue", WIDE)]
 """``saturated``: the LED flags the simulated P410 reports (LOS and SATURATED within 4.9 m,
 NLOS on one anchor), the widest range table a small site produces. ``TINY``: a terminal
-smaller than 80x24 (the mission and link panels side by side, no plot, a two-row footer)."""
+smaller than 80x24 (the mission and link panels side by side, no plot, a two-row footer).
+``link_lost_continue``: the rover told us its on_link_lost, so the last-known note has a
+second line; the link panel keeps its last line (the event log gives up a row)."""
 
 
 @pytest.mark.parametrize(("scenario", "size"), CASES,

@@ -9,13 +9,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from textual.screen import Screen
 from textual.widget import Widget
 
 from rover_tui.app import RoverApp
 from rover_tui.screens.live import LiveScreen
-from rover_tui.screens.logs import LogsScreen
-from rover_tui.screens.mission import MissionScreen
-from rover_tui.screens.site import SiteScreen
 from rover_tui.widgets.banner import StatusBanner
 from rover_tui.widgets.footer import ESTOP_KEY, FooterRow, OperatorFooter, split_rows
 from rover_tui.widgets.link_health import column_text
@@ -23,7 +21,7 @@ from rover_tui.widgets.state_panel import state_text
 from tests.ui.snapshot_apps.live_app import LiveApp
 from tests.ui.snapshot_apps.live_data import view_in
 from tests.ui.test_app_shell import shell
-from tests.ui.test_footer import _press, _settle, check_footer, shown_keys
+from tests.ui.test_footer import EVERY_KEY, _press, _settle, check_footer, shown_keys
 
 SIZE = (60, 20)
 SCREEN_KEYS = {"1", "2", "3", "4"}
@@ -47,18 +45,12 @@ def check_two_rows(app: RoverApp, where: str) -> list[str]:
     return [k.key for k in keys]
 
 
-EXPECTED = [
-    ("1", MissionScreen, {"f5", "f3", "ctrl+o", "ctrl+s", "f2", "a", "d", "shift+up"}),
-    ("2", LiveScreen, {"u", "s", "p", "a", "r"}),
-    ("3", SiteScreen, {"ctrl+o"}),
-    ("4", LogsScreen, {"enter", "x", "r"}),
-]
 
 
 async def test_every_screen_keeps_all_its_keys_on_two_footer_rows(tmp_path: Path) -> None:
     app = shell(tmp_path)
     async with app.run_test(size=SIZE) as pilot:
-        for own, kind, keys in EXPECTED:
+        for own, kind, keys in EVERY_KEY:
             await _press(pilot, own)
             assert isinstance(app.screen, kind)
             where = f"{kind.__name__} at 60x20"
@@ -110,6 +102,16 @@ def fully_shown(widget: Widget) -> bool:
     return bool(geometry.region) and geometry.clip.contains_region(geometry.region)
 
 
+def check_panels_shown(screen: Screen[None], selectors: tuple[str, ...]) -> None:
+    """The screen does not scroll and each panel is whole, above the footer."""
+    assert screen.max_scroll_y == 0, "the screen scrolls: something does not fit"
+    footer_top = screen.query_one(OperatorFooter).region.y
+    for selector in selectors:
+        panel = screen.query_one(selector)
+        assert fully_shown(panel), f"{selector} at {panel.region} is cut off"
+        assert panel.region.bottom <= footer_top, selector
+
+
 @pytest.mark.parametrize("scenario", ["running", "link_lost", "estopped"])
 async def test_no_live_panel_is_cut_off(scenario: str) -> None:
     view = view_in(scenario)
@@ -119,16 +121,11 @@ async def test_no_live_panel_is_cut_off(scenario: str) -> None:
         await pilot.pause()
         screen = app.screen
         assert isinstance(screen, LiveScreen)
-        assert screen.max_scroll_y == 0, "the screen scrolls: something does not fit"
-        footer_top = screen.query_one(OperatorFooter).region.y
+        check_panels_shown(screen, ("#state", "#link", "#ranges"))
         lines = {"#state": len(state_text(view, heading=True).plain.split("\n")),
                  "#link": len(column_text(view.link).plain.split("\n"))}
-        for selector in ("#state", "#link", "#ranges"):
-            panel = screen.query_one(selector)
-            assert fully_shown(panel), f"{selector} at {panel.region} is cut off"
-            assert panel.region.bottom <= footer_top, selector
-            if selector in lines:  # every line of its text, under its title line
-                assert panel.region.height >= lines[selector] + 1, selector
+        for selector, n in lines.items():  # every line of its text, under its title line
+            assert screen.query_one(selector).region.height >= n + 1, selector
         state, link = screen.query_one("#state"), screen.query_one("#link")
         assert state.region.y == link.region.y and link.region.x >= state.region.right
 

@@ -106,9 +106,11 @@ class LiveScreen(EstopFirst[None]):
                 tooltip="Clear a latched e-stop, fault, abort or completion (asks first)."),
         Binding("space", "replay_toggle", "Play/Pause", id="live.replay_toggle",
                 tooltip="Play or pause the replayed log."),
-        Binding("left", "replay_seek(-5)", "-5 s", id="live.replay_back",
+        # priority: the focused range table binds ←/→ to scrolling, which hid these from
+        # the footer; while not replaying check_action refuses them and the table scrolls.
+        Binding("left", "replay_seek(-5)", "-5 s", id="live.replay_back", priority=True,
                 tooltip="Seek the replay 5 s back."),
-        Binding("right", "replay_seek(5)", "+5 s", id="live.replay_forward",
+        Binding("right", "replay_seek(5)", "+5 s", id="live.replay_forward", priority=True,
                 tooltip="Seek the replay 5 s forward."),
         Binding("minus", "replay_speed(-1)", "Slower", id="live.replay_slower",
                 tooltip="Halve the replay speed."),

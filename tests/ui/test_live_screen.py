@@ -33,6 +33,7 @@ from tests.host.fake_rover import KEY
 from tests.ui.snapshot_apps.live_app import LiveApp
 from tests.ui.snapshot_apps.live_data import SCENARIOS, view_in, wire_in
 from tests.ui.snapshot_apps.logs_app import make_logs
+from tests.ui.test_footer import shown_keys
 from tests.ui.test_small_terminal import check_panels_shown
 
 
@@ -313,6 +314,32 @@ async def test_replay_keys_post_controls_and_operator_keys_are_hidden(tmp_path: 
         assert app.posted == [("replay", "toggle", 0.0), ("replay", "seek", 5.0),
                               ("replay", "seek", -5.0), ("replay", "speed", 1.0),
                               ("replay", "speed", -1.0), ("replay", "exit", 0.0)]
+
+
+async def test_seek_keys_beat_the_focused_range_table_and_are_listed(tmp_path: Path) -> None:
+    """The range table binds the arrows to scrolling: while replaying, ←/→ seek (and the
+    footer lists them) even with the table focused; live, the table keeps them."""
+    log = read_log(make_logs(tmp_path)[0])
+    player = LogPlayer(log, KEY)
+    status = ReplayStatus(log.path.stem, 5.0, log.duration_s, 1.0, False, True)
+    app = Host()
+    async with app.run_test(size=(120, 40)) as pilot:
+        table = app.live.query_one("#ranges")
+        app.live.show(view_in("running"))
+        table.focus()
+        await pilot.pause()
+        await pilot.press("right", "left")
+        await pilot.pause()
+        assert app.posted == []  # live: the arrows are the table's
+        app.live.show(player.view(), status, live=view_in("running"))
+        table.focus()
+        await pilot.pause()
+        assert app.focused is table
+        await pilot.press("right", "left")
+        await pilot.pause()
+        assert app.posted == [("replay", "seek", 5.0), ("replay", "seek", -5.0)]
+        shown = {k.key for k in shown_keys(app)}
+        assert {"left", "right", "space", "escape"} <= shown, shown
 
 
 async def test_plot_is_redrawn_at_most_twice_a_second_and_only_on_change() -> None:

@@ -329,7 +329,7 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
     ``pages``: also count the memory pages the runner touches per tick (``PageProbe``; it
     disturbs the runner's CPU figure); ``cpu_alone``: "pinned" puts the runner alone on the
     last CPU (the bridge and this process on the others), "awake" also keeps that CPU from
-    idling between ticks (``IdleSpinner``), so the difference is what waking an idle vCPU
+    idling between ticks (``CpuPinning``'s spinner), so the difference is what waking an idle vCPU
     costs the runner."""
     plan = encode_plan(parse_mission(mission_text(seconds, turns)))
     with tempfile.TemporaryDirectory(prefix="rover-bench-") as tmp:
@@ -539,8 +539,8 @@ def main() -> int:
         print(f"  {'PASS' if ok else 'FAIL'}  {text}: {value}")
     for f in failures:
         print(f"  failed run: {f}")
-    print(json.dumps({"part1": agg, "split": split, "split_runs": straight, "split_square": square, "split_reply": reply,
-                      "in_process": inproc}))
+    print(json.dumps({"part1": agg, "split": split, "split_runs": straight,
+                      "split_square": square, "split_reply": reply, "in_process": inproc}))
     return 0 if all(ok for _, ok, _ in bars) else 1
 
 

@@ -141,9 +141,9 @@ class Walker:
         """``unit`` goes into the message ("expected a number (mm)")."""
         self.note(path, node)
         v = plain_float(node, self.scalar(node))
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            what = "a number" if isinstance(v, bool) or not isinstance(v, (int, float)) \
-                else "a finite number"
+        numeric = isinstance(v, (int, float)) and not isinstance(v, bool)
+        if not numeric or not math.isfinite(v):
+            what = "a finite number" if numeric else "a number"
             self.issue(f"expected {what}{f' ({unit})' if unit else ''}; got {kind_of(node, v)}",
                        node, path)
             return None

@@ -32,6 +32,7 @@ from rover_tui.rover.simloop import SimLoop
 from rover_tui.sim.config import SimConfig
 from rover_tui.sim.evaluate import evaluate
 from rover_tui.sim.rig import SimRig
+from rover_tui.sim.trace import SERVED_TRACE_S
 
 
 @dataclass(slots=True)
@@ -49,10 +50,6 @@ def mission_limit_s(plan: Plan, rover: RoverConfig) -> float:
     """A generous bound on a run: every leg's executor timeout, plus time to start."""
     ex = MissionExecutor(executor_params(rover), control_params(rover))
     return sum(ex.timeout_s(leg) for leg in plan.legs) + 120.0
-
-
-SERVED_TRACE_S = 60.0
-"""Truth trace kept by a simulated rover serving a host (``host_port``), in seconds."""
 
 
 def build(site: Site, sim: SimConfig, rover: RoverConfig, *, mission: Mission | None = None,

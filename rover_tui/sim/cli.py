@@ -22,6 +22,7 @@ from rover_tui.nav.site import DEFAULT_SITE, load_site
 from rover_tui.nav.types import Pose2D
 from rover_tui.sim.config import SimConfig, load_sim_config
 from rover_tui.sim.pty_bridge import serve_on_ptys
+from rover_tui.sim.trace import SERVED_TRACE_S
 
 
 def _start(text: str) -> Pose2D:
@@ -52,7 +53,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     # The whole truth trace only when it is to be written: a bridge may run for days.
     bridge = serve_on_ptys(config, site, args.start, sysfs_root=args.sysfs,
-                           link_dir=args.link_dir, trace_keep_s=None if args.trace else 60.0)
+                           link_dir=args.link_dir,
+                           trace_keep_s=None if args.trace else SERVED_TRACE_S)
     done = threading.Event()
     try:
         done.wait(args.duration)

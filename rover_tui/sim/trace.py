@@ -19,6 +19,9 @@ from rover_tui.nav.geometry import wrap_angle
 from rover_tui.nav.types import Pose2D
 
 _PRUNE_EVERY = 4096  # samples between two cuts of a bounded trace
+SERVED_TRACE_S = 60.0
+"""The window a simulator that serves a client (a TUI, a runner on ptys) keeps: nobody
+scores it, and it may run for days."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -240,9 +240,9 @@ class OperatorFooter(Footer):
         rows = split_rows(widths, width)
         quit_key = self._quit_key() if len(rows) > 1 else None
         if quit_key is not None:  # only if it costs no row and hides no other key
-            more = split_rows([*widths, _item_width([quit_key])], width)
-            if len(more) == len(rows) and sum(widths[sum(more[:-1]):]) + _item_width(
-                    [quit_key]) - 1 <= width:
+            with_quit = [*widths, _item_width([quit_key])]
+            more = split_rows(with_quit, width)
+            if len(more) == len(rows) and fits_one_row(with_quit[sum(more[:-1]):], width):
                 units.append([quit_key])
                 rows = more
         start = 0

@@ -14,8 +14,9 @@ from rover_tui.nav.mission import parse_mission
 from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.rover.config import RoverConfig
 from rover_tui.rover.simloop import PACE_SLICE_S
-from rover_tui.rover.simrun import SERVED_TRACE_S, SimRun, build
+from rover_tui.rover.simrun import SimRun, build
 from rover_tui.sim.config import SimConfig
+from rover_tui.sim.trace import SERVED_TRACE_S
 from tests.rover.helpers import KEY, mission
 
 

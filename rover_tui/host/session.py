@@ -19,8 +19,9 @@ dispatch of endpoint events; the parts that need none of that sit beside it, eac
 own module: ``session_requests`` (what became of each command, parameter write and the
 upload), ``session_history`` (the bounded track, fixes and per-anchor records),
 ``session_auth`` (refused frames both ways, logged sparingly), ``session_link_lost`` (the
-rover's ``safety.on_link_lost``, asked once per rover boot) and ``session_view`` (the pure
-translation of all that into the view's link panel, telemetry and alarms).
+rover's ``safety.on_link_lost``, asked once per rover boot and again after an unanswered
+query) and ``session_view`` (the pure translation of all that into the view's link panel,
+telemetry and alarms).
 ``HistoryLimits`` is re-exported here.
 
 Nothing the operator typed lives here (the Mission screen owns its buffer), so a link drop

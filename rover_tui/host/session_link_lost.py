@@ -5,13 +5,16 @@ The rover's ``safety.on_link_lost`` (``continue`` or ``pause``) is the link para
 it at two moments when the link cannot be asked any more: quitting during a mission, and
 while the link is lost. So ``HostSession`` asks for it once per rover boot, as soon as a
 heartbeat of a boot not yet asked is verified (a rebooted rover may run another config),
-and ``LinkLostSetting`` keeps the answer; a successful write of the parameter from this
+and ``LinkLostSetting`` keeps the answer. A query that gets no answer at all (the radio lost
+it and its retries) is sent again at a heartbeat ``RETRY_AFTER_S`` later, up to
+``MAX_QUERIES`` per boot: a lossy minute at the start must not leave the operator without
+it for the whole session. A refusal (an older runner) is an answer and is not asked again; a successful write of the parameter from this
 session updates it. It lives apart from the session because it is bookkeeping over one
 request and its answer, which stay out of the operator's own "last command" line: the
 operator did not ask.
 
 ``value`` is None until the rover answers, and for the rest of the boot when it refused
-(an older runner without the parameter) or never answered; the operator is then told
+(an older runner without the parameter) or never answered ``MAX_QUERIES`` queries; the operator is then told
 both possible behaviours (``view.quit_warning``).
 """
 
@@ -27,10 +30,17 @@ from rover_tui.link.hostlink_session import (
     ParamValueReceived,
 )
 
-__all__ = ["LINK_LOST_PARAM", "LinkLostSetting", "link_lost_action"]
+__all__ = ["LINK_LOST_PARAM", "MAX_QUERIES", "RETRY_AFTER_S", "LinkLostSetting",
+           "link_lost_action"]
 
 LINK_LOST_PARAM = "safety.link_lost_pause"
 """The link parameter behind the rover's ``safety.on_link_lost`` (rover.host_session)."""
+
+RETRY_AFTER_S = 10.0
+"""After an unanswered query, the next is sent at the first heartbeat this much later (s)."""
+
+MAX_QUERIES = 3
+"""Queries per rover boot before the value is left unknown for that boot."""
 
 
 def link_lost_action(value: float) -> LinkLostAction:
@@ -46,20 +56,29 @@ class LinkLostSetting:
         self.value: LinkLostAction | None = None
         self._asked_boot: int | None = None  # the boot the last query went to
         self._request: int | None = None  # that query, while unanswered
+        self._queries = 0  # sent to that boot
+        self._retry_at_s: float | None = None  # an unanswered query: ask again from then
 
     def ask(self, ep: HostEndpoint, now_s: float) -> None:
-        """Send the query if the endpoint speaks to a boot not asked yet (call it when a
-        rover heartbeat is verified: the endpoint is then ready)."""
+        """Send the query if the endpoint speaks to a boot not asked yet, or to one whose
+        last query went unanswered ``RETRY_AFTER_S`` ago (call it when a rover heartbeat is
+        verified: the endpoint is then ready)."""
         boot = ep.boot_id
-        if boot is None or boot == self._asked_boot or not ep.ready:
+        if boot is None or not ep.ready:
             return
-        self._asked_boot = boot
+        if boot != self._asked_boot:
+            self._asked_boot, self._queries = boot, 0
+        elif self._retry_at_s is None or now_s < self._retry_at_s:
+            return
+        self._retry_at_s = None
+        self._queries += 1
         self._request = ep.get_param(LINK_LOST_PARAM, now_s)
 
     def rover_rebooted(self) -> None:
         """The new boot may run another config: unknown until it answers."""
         self.value = None
         self._request = None
+        self._retry_at_s = None
 
     def on_param(self, ev: ParamAcked | ParamValueReceived, now_s: float) -> bool:
         """Take a parameter answer; True when it answered the session's own query (so it
@@ -78,10 +97,12 @@ class LinkLostSetting:
 
     def on_failed(self, ev: CommandFailed) -> bool:
         """A request got no answer; True when it was the session's own query (the value
-        stays unknown for this boot)."""
+        stays unknown until a later query is answered, if one is left for this boot)."""
         if self._request is None or ev.request_id != self._request:
             return False
         self._request = None
+        if self._queries < MAX_QUERIES:
+            self._retry_at_s = ev.now_s + RETRY_AFTER_S
         return True
 
     def _learn(self, action: LinkLostAction, now_s: float) -> None:

@@ -80,6 +80,7 @@ class FakeRover:
     # (a name not in it is refused, as the runner refuses one it does not know)
     answer_gets: bool = True  # False: get requests go unanswered (they time out)
     gets: list[str] = field(default_factory=list)  # every parameter name asked for
+    get_requests: list[tuple[int, str]] = field(default_factory=list)  # (request id, name)
     commands: list[OperatorCommand] = field(default_factory=list)
     _next_tel_s: float = 0.0
     _next_rng_s: float = 0.0
@@ -129,6 +130,7 @@ class FakeRover:
             self.ep.ack_command(ev.request_id, True, now_s=now_s)
         elif isinstance(ev, ParamGetRequested):
             self.gets.append(ev.name)
+            self.get_requests.append((ev.request_id, ev.name))
             if not self.answer_gets:
                 return
             if ev.name in self.params:

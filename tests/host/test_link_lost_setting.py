@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from rover_tui.host.session_link_lost import LINK_LOST_PARAM
+from rover_tui.host.session_link_lost import LINK_LOST_PARAM, MAX_QUERIES, RETRY_AFTER_S
 from rover_tui.host.view import CommandStatus, LinkLostAction, RoverView, quit_warning
 from rover_tui.link.transport import LinkState
 from rover_tui.nav.mission import parse_mission
@@ -69,10 +69,31 @@ def test_no_answer_leaves_it_unknown_and_is_not_the_operators_failure() -> None:
     assert w.host.endpoint.pending_requests == 0
     assert v.on_link_lost is None and v.last_command is None
     assert not any(code.endswith(".FAIL") for code in _codes(v))
-    asked = len(w.rover.gets)
-    w.run(5.0)
-    assert len(w.rover.gets) == asked  # once per boot, also when unanswered
     assert v.quit_warning == FALLBACK
+    # Asked again RETRY_AFTER_S after each unanswered query, MAX_QUERIES in all per boot.
+    w.run(MAX_QUERIES * (RETRY_AFTER_S + 12.0))
+    asked = len(w.rover.gets)
+    queries = {rid for rid, name in w.rover.get_requests if name == LINK_LOST_PARAM}
+    assert len(queries) == MAX_QUERIES
+    w.run(2 * RETRY_AFTER_S)
+    assert len(w.rover.gets) == asked  # then left unknown for this boot
+    v = w.host.view(w.now_s)
+    assert v.on_link_lost is None and v.last_command is None
+    assert not any(code.endswith(".FAIL") for code in _codes(v))
+
+
+def test_a_query_lost_on_the_radio_is_asked_again_and_answered() -> None:
+    w = connected(answer_gets=False, params={LINK_LOST_PARAM: 1.0})
+    w.run(12.0)  # the first query and its retransmissions go unanswered
+    assert w.host.view(w.now_s).on_link_lost is None
+    w.rover.answer_gets = True  # the radio clears up
+    w.run(RETRY_AFTER_S + 1.5)
+    v = w.host.view(w.now_s)
+    assert v.on_link_lost == "pause" and v.quit_warning == quit_warning("pause")
+    assert v.last_command is None and _codes(v).count("ON_LINK_LOST") == 1
+    asked = len(w.rover.gets)
+    w.run(3 * RETRY_AFTER_S)
+    assert len(w.rover.gets) == asked  # answered: not asked again
 
 
 def test_a_successful_set_from_this_session_updates_it() -> None:

@@ -348,8 +348,7 @@ class RoverCore:
         if sched.telemetry_due(now_s):
             if now_s - self._fix_t_s >= FIX_INTERVAL_S:  # a fix costs a solve: 2 Hz is enough
                 fixed = self.nav.latest_fix(now_s)
-                self._fix = None if fixed is None else (
-                    float(fixed[0].position[0]), float(fixed[0].position[1]), now_s - fixed[1])
+                self._fix = None if fixed is None else (fixed[0], fixed[1], now_s - fixed[2])
                 self._fix_t_s = now_s
             fix = None if self._fix is None else (self._fix[0], self._fix[1],
                                                   now_s - self._fix[2])

@@ -47,7 +47,7 @@ from rover_tui.nav.mission import decode_plan, plan_path
 from rover_tui.nav.mission import plan_id as mission_plan_id
 from rover_tui.nav.ranging import POLICIES, RangeAssessment, RangeReading, assess
 from rover_tui.nav.site import Anchor, Site
-from rover_tui.nav.trilateration import LocateResult, SiteLocator
+from rover_tui.nav.trilateration import SiteLocator
 from rover_tui.nav.types import STOP, Estimate, OperatorCommand, Pose2D, RunState, WheelCommand
 from rover_tui.rover.config import FILTER_KINDS, kwargs
 from rover_tui.rover.runlog import RAW_FIELDS, RunLog
@@ -364,20 +364,21 @@ class Navigator:
     def state(self) -> RunState:
         return self.executor.state
 
-    def latest_fix(self, now_s: float, max_age_s: float = 1.0) -> tuple[LocateResult, float] | None:
-        """A multilateration fix from the latest accepted range of each anchor, and its age."""
+    def latest_fix(self, now_s: float, max_age_s: float = 1.0) -> tuple[float, float, float] | None:
+        """(x, y, age): the ``lls`` multilateration fix from the latest accepted range of
+        each anchor (the telemetry's raw fix), and the age of its oldest range."""
         if self.thesis is not None:
             f = self.thesis.last_fix
-            return None if f is None else (f.fix, now_s - f.t_s)
+            return None if f is None else (float(f.fix.position[0]), float(f.fix.position[1]),
+                                           now_s - f.t_s)
         recent = {a: v for a, v in self.latest.items() if now_s - v[0] <= max_age_s}
         if len(recent) < 3:
             return None
         try:
-            fix = self._locator.locate({a: v[1] for a, v in recent.items()},
-                                       {a: v[2] for a, v in recent.items()}, "lls")
+            x, y = self._locator.lls_point({a: v[1] for a, v in recent.items()})
         except GeometryError:
             return None
-        return fix, now_s - max(v[0] for v in recent.values())
+        return x, y, now_s - max(v[0] for v in recent.values())
 
 
 def estimate_row(est: Estimate | None) -> tuple[float, ...] | None:

@@ -479,3 +479,35 @@ def test_locate_on_site_errors() -> None:
         locate_on_site(DEFAULT_SITE, {**ranges, 103: math.nan})
     with pytest.raises(GeometryError, match="sigma of anchor 101"):
         locate_on_site(DEFAULT_SITE, ranges, {101: -1.0})
+
+
+@pytest.mark.parametrize("site_file", ["default.yaml", "lab-5-anchors.yaml"])
+def test_site_lls_point_is_the_lls_fix_bit_for_bit(site_file: str) -> None:
+    site = load_site(SITES / site_file)
+    xyz = site.positions_m(3)
+    rng = np.random.default_rng(7)
+    sl = SiteLocator(site)
+    for _ in range(50):
+        rover = np.array([*rng.uniform(-2.0, 2.0, 2), site.rover_antenna_height_m])
+        ranges = {a.id: float(np.linalg.norm(xyz[i] - rover)) + float(rng.normal(0, 0.03))
+                  for i, a in enumerate(site.anchors)}
+        if len(ranges) > 3 and rng.random() < 0.3:  # a subset, in another order
+            del ranges[site.anchors[0].id]
+            ranges = dict(reversed(list(ranges.items())))
+        if rng.random() < 0.2:
+            ranges[site.anchors[-1].id] = 0.1  # below its height: clamped the same way
+        x, y = sl.lls_point(ranges)
+        full = sl.locate(ranges, method="lls").position
+        assert (x, y) == (float(full[0]), float(full[1]))
+        assert type(x) is float and type(y) is float
+
+
+def test_site_lls_point_errors_match_locate() -> None:
+    ranges = three_d_ranges(np.array([0.0, 1.0]))
+    sl = SiteLocator(DEFAULT_SITE)
+    with pytest.raises(UnknownAnchorError, match="anchor 104"):
+        sl.lls_point({**ranges, 104: 2.0})
+    with pytest.raises(GeometryError, match="at least 3 anchors; got 2 \\(101, 103\\)"):
+        sl.lls_point({101: 2.0, 103: 2.0})
+    with pytest.raises(GeometryError, match="anchor 103 = inf"):
+        sl.lls_point({**ranges, 103: math.inf})

@@ -125,6 +125,12 @@ class Locator:
             return self._robust(r, s)
         raise GeometryError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
 
+    def lls_point(self, ranges: Vec) -> Vec:
+        """The ``lls`` position alone (``locate(ranges, method="lls").position``, the same
+        bits, as floats): no residuals, covariance or verdict, for a display at a few Hz
+        that needs only the point. ``ranges``: one finite float per anchor (not checked)."""
+        return self._lls_point(ranges)
+
     # ------------------------------------------------------------------ pieces
 
     def _lls_point(self, r: Vec) -> Vec:

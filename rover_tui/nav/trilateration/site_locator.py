@@ -15,7 +15,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from rover_tui.errors import GeometryError
-from rover_tui.nav.ranging import horizontal_range
+from rover_tui.nav.ranging import horizontal_range, horizontal_range_m
 from rover_tui.nav.site import Site
 from rover_tui.nav.trilateration.bounds import crlb_rmse
 from rover_tui.nav.trilateration.common import CHI2_ALPHA, DEFAULT_SIGMA_M, LocateResult
@@ -38,6 +38,7 @@ class SiteLocator:
         self.alpha = alpha
         self._xy = site.positions_m(2)
         self._dz = site.height_offsets_m()
+        self._dz_m: list[float] = self._dz.tolist()  # lls_point: floats, not array items
         self._locators: dict[tuple[int, ...], Locator] = {}
 
     def locate(
@@ -46,13 +47,7 @@ class SiteLocator:
         sigmas_by_anchor_id: Mapping[int, float] | None = None,
         method: str = "auto",
     ) -> LocateResult:
-        rows = sorted(self.site.index_of(aid) for aid in ranges_by_anchor_id)
-        ids = tuple(self.site.anchors[i].id for i in rows)
-        if len(rows) < 3:
-            raise GeometryError(
-                f"a 2-D fix needs ranges to at least 3 anchors; got {len(rows)}"
-                f" ({', '.join(map(str, ids)) or 'none'})"
-            )
+        rows, ids = self._rows(ranges_by_anchor_id)
         if sigmas_by_anchor_id is not None:
             for aid in sigmas_by_anchor_id:
                 self.site.index_of(aid)
@@ -75,11 +70,7 @@ class SiteLocator:
             hr = horizontal_range(r, float(self._dz[row]), s)
             h[k], sh[k] = hr.range_m, hr.sigma_m
             clamped |= hr.clamped
-        key = tuple(rows)
-        loc = self._locators.get(key)
-        if loc is None:
-            loc = self._locators[key] = Locator(self._xy[list(rows)], alpha=self.alpha)
-        res = loc.locate(h, sh, method)
+        res = self._locator(rows).locate(h, sh, method)
         flags = res.flags | {"range_below_height"} if clamped else res.flags
         return LocateResult(
             position=res.position,
@@ -95,6 +86,39 @@ class SiteLocator:
             p_value=res.p_value,
             anchor_ids=ids,
         )
+
+    def lls_point(self, ranges_by_anchor_id: Mapping[int, float]) -> tuple[float, float]:
+        """The (x, y) of ``locate(ranges, method="lls")``, the same bits, without its
+        statistics: a tenth of the cost, for the runner's telemetry fix at a few Hz."""
+        rows, ids = self._rows(ranges_by_anchor_id)
+        h: list[float] = []
+        for row, aid in zip(rows, ids, strict=True):
+            r = float(ranges_by_anchor_id[aid])
+            if not (math.isfinite(r) and r >= 0.0):
+                raise GeometryError(
+                    f"range to anchor {aid} = {r} is not a finite, non-negative distance"
+                )
+            h.append(horizontal_range_m(r, self._dz_m[row]))
+        x, y = self._locator(rows).lls_point(h)
+        return x, y
+
+    def _rows(self, ranges_by_anchor_id: Mapping[int, float]) -> tuple[list[int], tuple[int, ...]]:
+        """The site rows of the anchors ranged, sorted, and their ids (at least three)."""
+        rows = sorted(self.site.index_of(aid) for aid in ranges_by_anchor_id)
+        ids = tuple(self.site.anchors[i].id for i in rows)
+        if len(rows) < 3:
+            raise GeometryError(
+                f"a 2-D fix needs ranges to at least 3 anchors; got {len(rows)}"
+                f" ({', '.join(map(str, ids)) or 'none'})"
+            )
+        return rows, ids
+
+    def _locator(self, rows: list[int]) -> Locator:
+        key = tuple(rows)
+        loc = self._locators.get(key)
+        if loc is None:
+            loc = self._locators[key] = Locator(self._xy[rows], alpha=self.alpha)
+        return loc
 
 
 def locate_on_site(

@@ -274,7 +274,8 @@ class RoverApp(App[None]):
                 raise ActionRefused(f"upload: {self._not_uploadable}")
             self.link.act(lambda s: s.perform(action, now, mission=self.mission), now)
         except ActionRefused as exc:
-            self.notify(str(exc), title=action.capitalize(), severity="warning")
+            self.notify(str(exc), title=action.replace("_", " ").capitalize(),
+                        severity="warning")
             if action == "upload":
                 mission = self.get_screen("mission")
                 if isinstance(mission, MissionScreen) and mission.is_mounted:

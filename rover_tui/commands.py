@@ -32,6 +32,13 @@ def commands_for(app: RoverApp) -> list[tuple[str, str, Callable[[], object]]]:
          partial(app.operate, "abort")),
         ("Reset rover", "Clear a latched e-stop, fault, abort or completion (asks first)",
          partial(app.operate, "reset")),
+        ("On link loss: pause", ("The rover pauses a running mission when it loses this "
+                                 "link (safety.on_link_lost, until the runner restarts)"),
+         partial(app.operate, "link_lost_pause")),
+        ("On link loss: continue", ("The rover drives its mission on with no operator when "
+                                    "it loses this link (safety.on_link_lost, until the "
+                                    "runner restarts)"),
+         partial(app.operate, "link_lost_continue")),
     ]
     for name in ("mission", "live", "site", "logs"):
         out.append((f"Show {name.capitalize()} screen", f"Switch to the {name} screen",

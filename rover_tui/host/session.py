@@ -37,7 +37,11 @@ from importlib.metadata import version
 from rover_tui.errors import RoverError
 from rover_tui.host.session_auth import AuthWatch
 from rover_tui.host.session_history import HistoryLimits, TrackHistory
-from rover_tui.host.session_link_lost import LinkLostSetting
+from rover_tui.host.session_link_lost import (
+    LINK_LOST_ACTIONS,
+    LINK_LOST_PARAM,
+    LinkLostSetting,
+)
 from rover_tui.host.session_requests import RequestBook
 from rover_tui.host.session_view import alarms, link_view, telemetry_view
 from rover_tui.host.view import (
@@ -311,7 +315,8 @@ class HostSession:
     def perform(self, action: str, now_s: float, *, mission: Mission | None = None) -> None:
         """An operator action by name (the TUI's keys and palette): ``upload`` (of
         ``mission``), ``start`` (the uploaded plan, else the plan the rover shows loaded),
-        ``pause``, ``resume``, ``abort``, ``reset`` or ``estop``."""
+        ``pause``, ``resume``, ``abort``, ``reset``, ``estop``, or ``link_lost_pause`` /
+        ``link_lost_continue`` (the rover's ``safety.on_link_lost`` for the rest of its run)."""
         if action == "upload":
             if mission is None:
                 raise ActionRefused("upload: no valid mission - open or fix one on the "
@@ -322,6 +327,8 @@ class HostSession:
             self.start(now_s, None if self._book.uploaded_plan_id is not None else plan)
         elif action in ("pause", "resume", "abort", "reset", "estop"):
             getattr(self, action)(now_s)
+        elif action in LINK_LOST_ACTIONS:
+            self.set_param(LINK_LOST_PARAM, LINK_LOST_ACTIONS[action], now_s)
         else:
             raise ActionRefused(f"unknown action {action!r}")
 

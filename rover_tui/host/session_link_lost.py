@@ -30,11 +30,15 @@ from rover_tui.link.hostlink_session import (
     ParamValueReceived,
 )
 
-__all__ = ["LINK_LOST_PARAM", "MAX_QUERIES", "RETRY_AFTER_S", "LinkLostSetting",
-           "link_lost_action"]
+__all__ = ["LINK_LOST_ACTIONS", "LINK_LOST_PARAM", "MAX_QUERIES", "RETRY_AFTER_S",
+           "LinkLostSetting", "link_lost_action"]
 
 LINK_LOST_PARAM = "safety.link_lost_pause"
 """The link parameter behind the rover's ``safety.on_link_lost`` (rover.host_session)."""
+
+LINK_LOST_ACTIONS: dict[str, float] = {"link_lost_pause": 1.0, "link_lost_continue": 0.0}
+"""The operator actions (``HostSession.perform``) that write the parameter, and the value:
+the rover keeps it until the runner restarts (its config's ``safety.on_link_lost`` then)."""
 
 RETRY_AFTER_S = 10.0
 """After an unanswered query, the next is sent at the first heartbeat this much later (s)."""

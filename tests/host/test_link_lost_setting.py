@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from rover_tui.host.session import ActionRefused
 from rover_tui.host.session_link_lost import LINK_LOST_PARAM, MAX_QUERIES, RETRY_AFTER_S
 from rover_tui.host.view import CommandStatus, LinkLostAction, RoverView, quit_warning
 from rover_tui.link.transport import LinkState
@@ -107,6 +108,23 @@ def test_a_successful_set_from_this_session_updates_it() -> None:
     assert v.on_link_lost == "pause"
     r = v.last_command  # the operator's own write is shown as usual
     assert r is not None and r.name == LINK_LOST_PARAM and r.status is CommandStatus.ACCEPTED
+
+
+@pytest.mark.parametrize(("action", "value", "shown"), [
+    ("link_lost_pause", 1.0, "pause"), ("link_lost_continue", 0.0, "continue")])
+def test_the_operator_sets_it_by_action(action: str, value: float,
+                                        shown: LinkLostAction) -> None:
+    w = connected(params={LINK_LOST_PARAM: 1.0 - value})
+    w.host.perform(action, w.now_s)
+    w.run(0.3)
+    v = w.host.view(w.now_s)
+    assert w.rover.params[LINK_LOST_PARAM] == value and v.on_link_lost == shown
+    assert v.quit_warning == quit_warning(shown)
+    r = v.last_command
+    assert r is not None and r.name == LINK_LOST_PARAM and r.status is CommandStatus.ACCEPTED
+    replay = session(read_only=True)
+    with pytest.raises(ActionRefused, match="replayed log"):
+        replay.perform(action, 0.0)
 
 
 def test_quit_warning_names_the_known_behaviour_else_both() -> None:

@@ -324,3 +324,21 @@ async def test_quit_without_a_mission_under_way_is_immediate(tmp_path: Path,
         await pilot.press("ctrl+q")
         await pilot.pause()
         assert not app.is_running
+
+
+@pytest.mark.parametrize(("command", "action"), [
+    ("On link loss: pause", "link_lost_pause"),
+    ("On link loss: continue", "link_lost_continue"),
+])
+async def test_palette_sets_what_the_rover_does_on_link_loss(
+        tmp_path: Path, command: str, action: str) -> None:
+    app = make_app(tmp_path, key=KEY, link_factory=scripted())
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        await pilot.press("ctrl+p")
+        await pilot.pause()
+        await pilot.press(*command.lower())
+        await pilot.pause(0.3)
+        await pilot.press("enter")
+        await wait_until(pilot, lambda: performed(app) != [], "the parameter write")
+        assert performed(app) == [(action, "square-1m")]

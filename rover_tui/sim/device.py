@@ -89,6 +89,7 @@ class UartDevice(ABC):
         # Subclasses add theirs (the dispatch saves a call per event).
         self._dispatch: dict[int, Callable[[float, Any], None]] = {EV_RX: self._on_bytes}
         self.power_on_s: float | None = None
+        self._poll_s = _INF  # the time of the poll now handling events (while it does)
         if power_on_s is not None:
             self.power_on(power_on_s)
 
@@ -114,6 +115,7 @@ class UartDevice(ABC):
         taken = tx.frames_taken
         if events and events[0][0] <= now_s:
             # Handle what is due, in time order.
+            self._poll_s = now_s
             dispatch, pop = self._dispatch, heapq.heappop
             while events and events[0][0] <= now_s and self._powered:
                 t, _, kind, payload = pop(events)

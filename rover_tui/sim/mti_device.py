@@ -180,31 +180,40 @@ class SimMti(UartDevice):
             self._enter_measurement(t_s)
 
     def _tick(self, t_s: float, tick: int) -> None:
+        """The sample of ``tick`` (at ``t_s``), and those of the ticks after it that the
+        poll handling it has reached, in one call (as many as ten per control tick): a
+        later tick goes through the event queue only when another event comes first or
+        it is past the poll's time, so the order of events is the queue's."""
         if self.state is not MtiState.MEASUREMENT:
             return
-        due, layout, _, step = self._plan.slot(tick)
-        if due:
-            ready = t_s + SAMPLE_LATENCY_S
-            tx = self._tx
-            if tx.backlog_bytes(ready) > TX_BUFFER_BYTES:
-                self.stats.dropped_overflow += 1
-                if not self._overflowing:
-                    self._overflowing = True
-                    self._error(XbusErrorCode.DATA_OVERFLOW, 0xFF, t_s)
-            else:
-                self._overflowing = False
-                counter = self._counter
-                values = self._sampler.values(self._world.truth_at(t_s), t_s - self._epoch_s,
-                                              due, counter, tick * 100)
-                packer = self._packers.get(layout)
-                if packer is None:
-                    packer = self._packers[layout] = MtData2Packer(layout)
-                self._counter = (counter + 1) & 0xFFFF
-                self.stats.frames += 1
-                self._send(packer.frame(values), ready)
-        if step is not None:
-            nxt = tick + step
-            self._schedule(self._epoch_s + nxt * TICK_S, _EV_TICK, nxt)
+        events, until, plan, tx = self._events, self._poll_s, self._plan, self._tx
+        while True:
+            due, layout, _, step = plan.slot(tick)
+            if due:
+                ready = t_s + SAMPLE_LATENCY_S
+                if tx.backlog_bytes(ready) > TX_BUFFER_BYTES:
+                    self.stats.dropped_overflow += 1
+                    if not self._overflowing:
+                        self._overflowing = True
+                        self._error(XbusErrorCode.DATA_OVERFLOW, 0xFF, t_s)
+                else:
+                    self._overflowing = False
+                    counter = self._counter
+                    values = self._sampler.values(self._world.truth_at(t_s),
+                                                  t_s - self._epoch_s, due, counter, tick * 100)
+                    packer = self._packers.get(layout)
+                    if packer is None:
+                        packer = self._packers[layout] = MtData2Packer(layout)
+                    self._counter = (counter + 1) & 0xFFFF
+                    self.stats.frames += 1
+                    self._send(packer.frame(values), ready)
+            if step is None:
+                return
+            tick += step
+            t_s = self._epoch_s + tick * TICK_S
+            if t_s > until or (events and events[0][0] <= t_s):
+                self._schedule(t_s, _EV_TICK, tick)
+                return
 
     # ------------------------------------------------------------------ requests
     def _reply(self, msg: XbusMessage, t_s: float) -> float:

@@ -300,3 +300,33 @@ def test_clock_is_passed_not_read() -> None:
     b = run_device(imu()[2], 2.0)
     assert a == b
     assert isinstance(VirtualClock().now_s, float)
+
+
+def test_polling_rarely_gives_the_same_bytes_as_polling_at_every_event() -> None:
+    """The MTi makes the samples a poll has reached in one go (a runner reads ~10 per
+    control tick): the bytes and their order, requests in between included, must be those
+    of a device polled at each of its events."""
+    writes = [(0.5, GoToMeasurement()), (1.2345, GoToConfig()), (1.2346, ReqDID()),
+              (1.5, GoToMeasurement()), (2.05, ReqFWRev())]
+    config = SimConfig(seed=3, yaw_sigma_deg=1.0)
+    _, _, every = imu(config)
+    _, _, rare = imu(config)
+    got_every: list[bytes] = []
+    got_rare: list[bytes] = []
+    for dev in (every, rare):
+        configure(dev, EULER_CFG, 0.1)
+    t_every = t_rare = 0.3
+    for at_s, msg in [*writes, (3.0, None)]:
+        got_every += [d for _, d in run_device(every, at_s, t_every)]
+        t_every = at_s
+        while t_rare + 0.097 < at_s:  # a 10 Hz reader, off the 100 Hz grid: its last poll
+            t_rare += 0.097  # is up to 97 ms before the write, samples are pending
+            got_rare.append(rare.poll(t_rare))
+        if msg is not None:
+            every.receive(encode(msg), at_s)
+            rare.receive(encode(msg), at_s)
+    got_rare.append(rare.poll(3.0))
+    stream_every, stream_rare = b"".join(got_every), b"".join(got_rare)
+    samples = [m for _, m in decode_xbus([(0.0, stream_rare)]) if isinstance(m, MtData2)]
+    assert len(samples) == pytest.approx(73 + 150, abs=3)  # 0.5-1.23 s and 1.5-3 s at 100 Hz
+    assert stream_rare == stream_every

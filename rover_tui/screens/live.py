@@ -200,7 +200,8 @@ class LiveScreen(EstopFirst[None]):
         narrow = self.size.width < WIDE_COLS
         short = self.size.height < TALL_ROWS
         detail = self.size.height >= XTALL_ROWS
-        self.query_one("#state", StatePanel).show(view, heading=narrow, detail=detail)
+        self.query_one("#state", StatePanel).show(view, heading=narrow, detail=detail,
+                                                  compact=self.size.height < SHORT_ROWS)
         self.query_one("#link", LinkHealth).show(view.link, compact=short, detail=detail,
                                                  column=self.size.width < SMALL_COLS)
         large = detail and self.size.width >= XWIDE_COLS

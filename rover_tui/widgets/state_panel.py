@@ -34,13 +34,16 @@ def _mm(v_m: float) -> str:
     return f"{1000 * v_m:.1f}"
 
 
-def state_text(view: RoverView, *, heading: bool = False, detail: bool = False) -> Text:
+def state_text(view: RoverView, *, heading: bool = False, detail: bool = False,
+               compact: bool = False) -> Text:
     """The panel's lines; ``heading`` adds the heading line (when no yaw gauge is shown),
     ``detail`` the speed and the telemetry's age and rover clock. While the link is lost
     (``view.stale``) a ``LAST KNOWN 3.2 s ago · link lost`` line comes first and the rest
-    is dimmed: it is the last known, not live."""
-    text = _body(view, heading=heading, detail=detail)
+    is dimmed: it is the last known, not live. ``compact`` (a terminal below 24 rows):
+    while the link is lost the fix line gives its row to that note (the last known
+    position is two lines above it): the Live screen then fits 60x20 with its second line."""
     note = view.stale_note
+    text = _body(view, heading=heading, detail=detail, fix=not (compact and note))
     if not note:
         return text
     text.stylize("dim")
@@ -50,7 +53,7 @@ def state_text(view: RoverView, *, heading: bool = False, detail: bool = False) 
     return out
 
 
-def _body(view: RoverView, *, heading: bool, detail: bool) -> Text:
+def _body(view: RoverView, *, heading: bool, detail: bool, fix: bool = True) -> Text:
     text = Text()
     word = view.state_text
     text.append(word, style=_STATE_STYLE.get(word, "bold"))
@@ -65,9 +68,10 @@ def _body(view: RoverView, *, heading: bool, detail: bool) -> Text:
         return text
     text.append(f"\nx {t.x_m:7.3f} m ±{_mm(t.std_x_m)} mm  vx {t.vx_m_s:6.3f} ±{_mm(t.std_vx_m_s)}")
     text.append(f"\ny {t.y_m:7.3f} m ±{_mm(t.std_y_m)} mm  vy {t.vy_m_s:6.3f} ±{_mm(t.std_vy_m_s)}")
-    fix = ("none" if t.fix_x_m is None or t.fix_y_m is None
-           else f"({t.fix_x_m:.3f}, {t.fix_y_m:.3f}) m  {t.fix_age_ms} ms old")
-    text.append(f"\nfix {fix}")
+    if fix:
+        where = ("none" if t.fix_x_m is None or t.fix_y_m is None
+                 else f"({t.fix_x_m:.3f}, {t.fix_y_m:.3f}) m  {t.fix_age_ms} ms old")
+        text.append(f"\nfix {where}")
     if detail:
         m, sec = divmod(t.rover_time_ms / 1000.0, 60.0)
         text.append(f"\nspeed {math.hypot(t.vx_m_s, t.vy_m_s):.3f} m/s")
@@ -109,6 +113,7 @@ class StatePanel(LiveText):
     }
     """
 
-    def show(self, view: RoverView, *, heading: bool = False, detail: bool = False) -> None:
-        text = state_text(view, heading=heading, detail=detail)
+    def show(self, view: RoverView, *, heading: bool = False, detail: bool = False,
+             compact: bool = False) -> None:
+        text = state_text(view, heading=heading, detail=detail, compact=compact)
         self.show_text(text)

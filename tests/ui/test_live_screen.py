@@ -138,7 +138,12 @@ async def test_after_the_link_is_lost_state_and_telemetry_read_as_last_known(
     body = panel.plain.index(lines[1])
     assert any(s.start <= body and s.end == len(panel.plain) and "dim" in str(s.style)
                for s in panel.spans)  # everything below the note is dimmed
+    # Below 24 rows the fix line gives its row to the note; live, it stays.
+    short = state_text(lost, heading=True, compact=True).plain.splitlines()
+    assert short[0] == lines[0] and len(short) == len(lines) - 1
+    assert [x for x in lines if not x.startswith("fix ")] == short
     live = views["running"]
+    assert "fix (" in state_text(live, heading=True, compact=True).plain
     assert "last known" not in banner_text(live).plain.lower()
     assert "LAST KNOWN" not in state_text(live).plain and not any(
         "dim" in str(s.style) for s in state_text(live).spans)

@@ -112,7 +112,7 @@ def check_panels_shown(screen: Screen[None], selectors: tuple[str, ...]) -> None
         assert panel.region.bottom <= footer_top, selector
 
 
-@pytest.mark.parametrize("scenario", ["running", "link_lost", "estopped"])
+@pytest.mark.parametrize("scenario", ["running", "link_lost", "link_lost_continue", "estopped"])
 async def test_no_live_panel_is_cut_off(scenario: str) -> None:
     view = view_in(scenario)
     app = LiveApp(view)
@@ -122,7 +122,7 @@ async def test_no_live_panel_is_cut_off(scenario: str) -> None:
         screen = app.screen
         assert isinstance(screen, LiveScreen)
         check_panels_shown(screen, ("#state", "#link", "#ranges"))
-        lines = {"#state": len(state_text(view, heading=True).plain.split("\n")),
+        lines = {"#state": len(state_text(view, heading=True, compact=True).plain.split("\n")),
                  "#link": len(column_text(view.link).plain.split("\n"))}
         for selector, n in lines.items():  # every line of its text, under its title line
             assert screen.query_one(selector).region.height >= n + 1, selector

@@ -4,7 +4,9 @@ Rows are appended incrementally (only rows not shown yet are written), so a 10 H
 costs nothing when nothing happened; if the history no longer continues what is shown (a
 replay seeked backwards, a new session), the log is rewritten. Each row shows the session
 time, who (``rover``/``you``/``link``), the level as a word and its code and text, and
-warnings and errors are coloured.
+warnings and errors are coloured. The newest event stays in view: whole when it fits, else
+its first rows (its time, code and first words), never only the tail of its last wrapped
+row (a small terminal leaves the log one or two rows).
 """
 
 from __future__ import annotations
@@ -50,13 +52,14 @@ class EventLog(RichLog):
                          highlight=False, min_width=40, auto_scroll=True)
         self._last: EventRow | None = None
         self._first: EventRow | None = None
+        self._newest_rows: int | None = None  # the rows the newest event was wrapped into
 
     def on_resize(self, event: Resize) -> None:
         # The newest row stays in view when the log gets fewer rows (a small terminal),
         # as it does on every write. Textual calls RichLog's handler too (each class's
         # in turn): it writes what was deferred, so scroll once that is laid out.
         if self.auto_scroll:
-            self.call_after_refresh(self.scroll_end, animate=False)
+            self.call_after_refresh(self._follow)
 
     def show(self, rows: tuple[EventRow, ...]) -> None:
         if not rows:
@@ -75,6 +78,28 @@ class EventLog(RichLog):
             else:
                 self.clear()
         for row in rows[start:]:
-            self.write(event_line(row))
+            self.write(event_line(row), scroll_end=False)
         self._last = rows[-1]
         self._first = rows[0]
+        self._newest_rows = None  # measured once laid out, at the width it was written at
+        self.call_after_refresh(self._follow)
+
+    def _rows_of(self, row: EventRow) -> int:
+        """The rows ``write`` wrapped ``row`` into at the present width (its own rule:
+        the text's width, at most the content's, at least ``min_width``)."""
+        text = event_line(row)
+        width = max(min(text.cell_len, self.scrollable_content_region.width), self.min_width)
+        return len(text.wrap(self.app.console, width))
+
+    def _follow(self) -> None:
+        """Scroll to the end, or to the newest event's first row when it is taller than
+        the log."""
+        if self._last is None:
+            return
+        if self._newest_rows is None:
+            self._newest_rows = self._rows_of(self._last)
+        rows = self._newest_rows
+        if rows > self.scrollable_content_region.height:
+            self.scroll_to(y=max(0, len(self.lines) - rows), animate=False)
+        else:
+            self.scroll_end(animate=False)

@@ -6,6 +6,7 @@ off at the bottom. Snapshots of the same: ``test_live_snapshots`` (``-60x20``) a
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,7 @@ from textual.widget import Widget
 from rover_tui.app import RoverApp
 from rover_tui.screens.live import LiveScreen
 from rover_tui.widgets.banner import StatusBanner
+from rover_tui.widgets.event_log import EventLog
 from rover_tui.widgets.footer import ESTOP_KEY, FooterRow, OperatorFooter, split_rows
 from rover_tui.widgets.link_health import column_text
 from rover_tui.widgets.state_panel import state_text
@@ -138,3 +140,23 @@ def test_split_rows_keeps_the_order_and_puts_the_rest_on_the_last_row() -> None:
     assert split_rows([30, 40, 10, 40, 40], 60, max_rows=3) == [1, 2, 2]
     assert split_rows([30, 40, 10, 40, 40], 60) == [1, 4]  # the rest overflows (hidden)
     assert split_rows([], 60) == [0]
+
+
+async def test_a_one_row_event_log_shows_the_start_of_the_newest_event() -> None:
+    """At 60x20 with the link lost the log has one row, and the newest event (LINK.LOST)
+    wraps into two: its first row is shown (time, source, code), not its tail."""
+    app = LiveApp(view_in("link_lost"))
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        await pilot.pause()
+        log = app.screen.query_one(EventLog)
+        assert log.scrollable_content_region.height == 1
+        assert log.max_scroll_y > 0  # there is more above and below
+        first = log.render_line(0).text
+        assert re.match(r"\d\d:\d\d\.\d link  ERROR    LINK\.LOST ", first), first
+        await pilot.resize_terminal(120, 40)  # room for all of it: the end, as before
+        await pilot.pause()
+        await pilot.pause()
+        height = log.scrollable_content_region.height
+        assert log.scroll_y == log.max_scroll_y and len(log.lines) > height > 2
+        assert "LINK.LOST" in "".join(log.render_line(y).text for y in range(height))

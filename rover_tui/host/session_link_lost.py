@@ -5,17 +5,18 @@ The rover's ``safety.on_link_lost`` (``continue`` or ``pause``) is the link para
 it at two moments when the link cannot be asked any more: quitting during a mission, and
 while the link is lost. So ``HostSession`` asks for it once per rover boot, as soon as a
 heartbeat of a boot not yet asked is verified (a rebooted rover may run another config),
-and ``LinkLostSetting`` keeps the answer. A query that gets no answer at all (the radio lost
-it and its retries) is sent again at a heartbeat ``RETRY_AFTER_S`` later, up to
+and ``LinkLostSetting`` keeps the answer. A query that gets no answer at all (the radio
+lost it and its retries) is sent again at a heartbeat ``RETRY_AFTER_S`` later, up to
 ``MAX_QUERIES`` per boot: a lossy minute at the start must not leave the operator without
-it for the whole session. A refusal (an older runner) is an answer and is not asked again; a successful write of the parameter from this
-session updates it. It lives apart from the session because it is bookkeeping over one
-request and its answer, which stay out of the operator's own "last command" line: the
-operator did not ask.
+it for the whole session. A refusal (an older runner) is an answer and is not asked
+again. A successful write of the parameter from this session (the palette's "On link
+loss" commands: ``LINK_LOST_ACTIONS``) updates it. It lives apart from the session
+because it is bookkeeping over one request and its answer, which stay out of the
+operator's own "last command" line: the operator did not ask.
 
 ``value`` is None until the rover answers, and for the rest of the boot when it refused
-(an older runner without the parameter) or never answered ``MAX_QUERIES`` queries; the operator is then told
-both possible behaviours (``view.quit_warning``).
+(an older runner without the parameter) or left ``MAX_QUERIES`` queries unanswered; the
+operator is then told both possible behaviours (``view.quit_warning``).
 """
 
 from __future__ import annotations

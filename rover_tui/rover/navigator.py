@@ -364,7 +364,8 @@ class Navigator:
     def state(self) -> RunState:
         return self.executor.state
 
-    def latest_fix(self, now_s: float, max_age_s: float = 1.0) -> tuple[float, float, float] | None:
+    def latest_fix(self, now_s: float,
+                   max_age_s: float = 1.0) -> tuple[float, float, float] | None:
         """(x, y, age): the ``lls`` multilateration fix from the latest accepted range of
         each anchor (the telemetry's raw fix), and the age of its oldest range."""
         if self.thesis is not None:

@@ -64,7 +64,7 @@ class ImuConfig:
     url: str
     baud: int = 115200
     rate_hz: int = 100
-    """Euler / free acceleration output rate (a divisor of 100 Hz on an MTi-3)."""
+    """Euler angle output rate (a divisor of 100 Hz on an MTi-3)."""
 
 
 @dataclass(frozen=True, slots=True)

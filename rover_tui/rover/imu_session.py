@@ -9,8 +9,8 @@ Bring-up (every time the port opens, and whenever the device sends WakeUp):
    stays in Config); if none comes within ``wakeup_wait_s`` the device is already up (the
    runner restarted, or it went to Measurement), so GoToConfig is sent;
 2. ReqDID -> DeviceID;
-3. SetOutputConfiguration: packet counter, sample time fine, Euler angles (ENU, float32),
-   free acceleration at ``rate_hz``, status word; the Ack must echo the Euler entry;
+3. SetOutputConfiguration: packet counter, sample time fine, Euler angles (ENU, float32)
+   at ``rate_hz``, status word; the Ack must echo the Euler entry;
 4. GoToMeasurement -> GoToMeasurementAck.
 
 Each step waits ``reply_timeout_s`` and is retried ``retries`` times (an Error reply counts
@@ -89,13 +89,15 @@ class ImuStats:
 
 
 def output_configuration(rate_hz: int) -> tuple[OutputConfigEntry, ...]:
-    """What the runner asks the MTi-3 for (rates 0xFFFF: in every frame)."""
+    """What the runner asks the MTi-3 for (rates 0xFFFF: in every frame): the fields it
+    reads (``_SAMPLE_FIELDS``) and nothing more. No free acceleration: nothing on the rover
+    uses it, and it was 15 of a frame's 54 bytes, so at 100 Hz on 115200 baud the stream
+    took 47 % of the UART instead of 34 % (the thesis had to cut its IMU to 20 Hz)."""
     euler = int(Xdi.EULER_ANGLES) | int(CoordinateFrame.ENU) | int(Precision.FLOAT32)
     return (
         OutputConfigEntry(int(Xdi.PACKET_COUNTER), RATE_MAX),
         OutputConfigEntry(int(Xdi.SAMPLE_TIME_FINE), RATE_MAX),
         OutputConfigEntry(euler, rate_hz),
-        OutputConfigEntry(int(Xdi.FREE_ACCELERATION) | int(Precision.FLOAT32), rate_hz),
         OutputConfigEntry(int(Xdi.STATUS_WORD), RATE_MAX),
     )
 

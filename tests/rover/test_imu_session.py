@@ -26,6 +26,7 @@ from rover_tui.link.xbus import (
     encode,
 )
 from rover_tui.rover.imu_session import ImuSession, ImuState, output_configuration
+from rover_tui.sim.mti_model import apply_output_configuration, frame_bytes
 
 
 def sent(s: ImuSession) -> list[object]:
@@ -57,9 +58,13 @@ def test_wakeup_is_answered_and_the_output_is_configured() -> None:
     measuring(s)
     assert s.device_id == 0x03881234
     assert [e.code for e in s.events] == ["READY"]
-    xdis = {e.xdi & 0xFFF0 for e in output_configuration(100)}
-    assert {Xdi.PACKET_COUNTER, Xdi.SAMPLE_TIME_FINE, Xdi.EULER_ANGLES,
-            Xdi.FREE_ACCELERATION, Xdi.STATUS_WORD} <= xdis
+    # What the session reads and nothing more (free acceleration would be 15 bytes a frame
+    # on the UART, decoded and thrown away).
+    xdis = [e.xdi & 0xFFF0 for e in output_configuration(100)]
+    assert xdis == [Xdi.PACKET_COUNTER, Xdi.SAMPLE_TIME_FINE, Xdi.EULER_ANGLES,
+                    Xdi.STATUS_WORD]
+    items, _ = apply_output_configuration(output_configuration(100))
+    assert frame_bytes(items) == 39  # 34 % of 115200 baud at 100 Hz (54 bytes: 47 %)
 
 
 def test_without_wakeup_it_goes_to_config_and_retries_errors() -> None:

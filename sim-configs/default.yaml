@@ -21,6 +21,7 @@ yaw_sigma_deg: 1.0
 yaw_drift_deg_per_min: 0.1
 yaw_offset_deg: 0.0
 roll_pitch_sigma_deg: 0.2
+imu_filter_settle_s: 0.0  # status word "filter valid" clear for this long after power-up
 gyro_sigma_rad_s: 0.003
 acc_sigma_m_s2: 0.02
 

@@ -22,6 +22,13 @@ maps it to its own clock with the offset ``min(t_read - frame_uart - ticks / 10 
 over the last ``offset_window`` samples: the sample read soonest after it was sent gives
 the offset, so the loop's read latency (the runner reads the IMU once per 20 ms tick)
 does not enter the sample times. Without SampleTimeFine, ``t_read - frame_uart``.
+
+Trust. A sample whose status word has the filter-valid bit (1) clear is not used: the
+MTi says its orientation is not to be trusted (its filter converging after power-up). It
+does not make the IMU fresh, so a running mission stops safely as for a silent IMU, but it
+counts as the device talking (no silence restart, which would only restart the filter).
+The change is told once each way (``FILTER`` as an error, ``FILTER.OK``). A NaN or
+infinite yaw is not used either (``bad_yaw``), and does not count as the device talking.
 """
 
 from __future__ import annotations
@@ -61,6 +68,7 @@ _STF_WRAP = 2**32
 # What a sample needs of an MTData2: the decoder hands these over as a plain tuple (then
 # the frame's length), not as an MtData2 (building that cost more than the rest).
 _SAMPLE_FIELDS = ("euler_deg", "sample_time_fine", "packet_counter", "status_word")
+_FILTER_VALID = 0x2  # status word bit 1: the MTi's orientation filter has a valid solution
 
 
 class ImuState(Enum):
@@ -83,6 +91,7 @@ class ImuStats:
     lost_samples: int = 0  # packet-counter gaps
     no_euler: int = 0
     bad_yaw: int = 0  # a NaN or infinite yaw (a garbled frame that passed the checksum)
+    filter_invalid: int = 0  # the status word said the orientation filter is not valid
     bad_frames: int = 0
     errors: int = 0
     bring_ups: int = 0
@@ -130,6 +139,7 @@ class ImuSession:
         self._measuring_since_s = 0.0
         self._last_read_s = 0.0  # when a sample was last read (its time is when it was sent)
         self._last_failure = ""
+        self._filter_ok: bool | None = None  # the last status word's filter-valid bit
         self._last_pc: int | None = None
         self._frame_s: float | None = None
         self._stf_prev: int | None = None
@@ -281,6 +291,24 @@ class ImuSession:
         if pc is not None and self._last_pc is not None:
             self.stats.lost_samples += (pc - self._last_pc - 1) & 0xFFFF
         self._last_pc = pc
+        if status_word is not None:
+            if not status_word & _FILTER_VALID:
+                # The MTi says its orientation is not to be trusted (converging after
+                # power-up): not a sample, but the device is talking (no silence restart).
+                self._last_read_s = t_read
+                self.stats.filter_invalid += 1
+                if self._filter_ok is not False:
+                    self._filter_ok = False
+                    self.events.append(DeviceEvent(
+                        t_read, "imu", "FILTER", "the MTi reports its orientation filter not"
+                        f" valid (status word 0x{status_word:08X}): its yaw is not used until"
+                        " it is", error=True))
+                return None
+            if self._filter_ok is not True:
+                if self._filter_ok is False:
+                    self.events.append(DeviceEvent(
+                        t_read, "imu", "FILTER.OK", "the MTi's orientation filter is valid"))
+                self._filter_ok = True
         if not math.isfinite(euler_deg[2]):
             # Not a sample: the yaw filter and the EKF would drop it, but it must not keep
             # the IMU "fresh" either, or a device sending only these would never fault.

@@ -108,6 +108,9 @@ class SimConfig:
     site's +x axis (the VRU profile has no magnetic north)."""
     roll_pitch_sigma_deg: float = 0.2
     """White noise on roll and pitch (deg); the floor is level."""
+    imu_filter_settle_s: float = 0.0
+    """After power-up the MTi reports its orientation filter not valid (status word bit 1
+    clear, self-test bit 0 set) for this long (s); the runner does not use such yaw."""
     gyro_sigma_rad_s: float = 0.003
     """Rate-of-turn noise per axis (rad/s)."""
     acc_sigma_m_s2: float = 0.02
@@ -200,6 +203,7 @@ def config_problems(c: SimConfig) -> list[tuple[str, str]]:
         p += _range(name, getattr(c, name), 0.0, 30.0, " deg")
     p += _range("yaw_drift_deg_per_min", c.yaw_drift_deg_per_min, -60.0, 60.0, " deg/min")
     p += _range("yaw_offset_deg", c.yaw_offset_deg, -360.0, 360.0, " deg")
+    p += _range("imu_filter_settle_s", c.imu_filter_settle_s, 0.0, 3600.0, " s")
     p += _range("gyro_sigma_rad_s", c.gyro_sigma_rad_s, 0.0, 1.0, " rad/s")
     p += _range("acc_sigma_m_s2", c.acc_sigma_m_s2, 0.0, 10.0, " m/s^2")
     if len(c.motor_gain) != 4:

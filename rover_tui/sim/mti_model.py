@@ -33,6 +33,7 @@ from rover_tui.sim.world import TruthState
 GRAVITY_M_S2 = 9.81
 TICK_S = 1.0 / IMU_MAX_RATE_HZ
 STATUS_OK = 0x3  # b0 self-test ok, b1 filter valid (§2.4)
+STATUS_SETTLING = 0x1  # self-test ok, the orientation filter not valid yet
 MAG_INCLINATION_RAD = math.radians(60.0)
 _RATE_MAX = 0xFFFF
 _TYPE_MASK = 0xF8F0
@@ -249,6 +250,7 @@ class ImuSampler:
 
     def __init__(self, config: SimConfig, bank: NoiseBank) -> None:
         self._offset_deg = config.yaw_offset_deg
+        self._settle_s = config.imu_filter_settle_s
         self._drift_deg_s = config.yaw_drift_deg_per_min / 60.0
         self._yaw_sigma = config.yaw_sigma_deg
         self._rp_sigma = math.radians(config.roll_pitch_sigma_deg)
@@ -307,9 +309,11 @@ class ImuSampler:
                                            s * ax + c * ay + n * normal(),
                                            n * normal())
             elif op == _OP_SW:
-                values["status_word"] = STATUS_OK
+                values["status_word"] = STATUS_OK if since_power_up_s >= self._settle_s \
+                    else STATUS_SETTLING
             elif op == _OP_SB:
-                values["status_byte"] = STATUS_OK
+                values["status_byte"] = STATUS_OK if since_power_up_s >= self._settle_s \
+                    else STATUS_SETTLING
             elif op == _OP_TEMP:
                 values["temperature_c"] = 35.0 + 0.1 * self._other.normal()
             elif op == _OP_ROT:

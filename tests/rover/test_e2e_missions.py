@@ -145,3 +145,19 @@ def test_unplugged_device_faults_with_motors_off(device: str) -> None:
     assert getattr(seen["motors"], "is_stop", False)
     lost = [e for e in run.client.events if e.log.code == f"{device.upper()}.LOST"]
     assert lost and lost[0].now_s < fault_t + 0.1  # the operator heard about the cable
+
+
+def test_the_mission_waits_for_the_imus_filter_and_then_completes() -> None:
+    """The MTi reports its orientation filter not valid for 4 s after power-up: the runner
+    uses no yaw meanwhile (the start waits for the IMU), tells the host once each way, and
+    the mission then runs as usual."""
+    run, s = run_mission("square-1m", sim=SimConfig(imu_filter_settle_s=4.0))
+    assert s["status"] == "completed", s
+    assert statistics.median(s["stop_errors_cm"]) < 2.5, s
+    assert run.core.imu.stats.filter_invalid >= 250  # ~3.5 s at 100 Hz once measuring
+    client = run.client
+    assert client is not None and client.started_s is not None
+    codes = [(ev.now_s, ev.log.code) for ev in client.events
+             if ev.log.code.startswith("IMU.FILTER")]
+    assert [c for _, c in codes] == ["IMU.FILTER", "IMU.FILTER.OK"], codes
+    assert codes[1][0] <= client.started_s  # started only once the yaw was valid

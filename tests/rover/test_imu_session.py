@@ -47,10 +47,10 @@ def measuring(s: ImuSession, t: float = 0.0) -> None:
     assert s.state is ImuState.MEASURING
 
 
-def sample(k: int, yaw_deg: float = 10.0) -> bytes:
+def sample(k: int, yaw_deg: float = 10.0, status: int = 3) -> bytes:
     return encode(MtData2(packet_counter=k & 0xFFFF, sample_time_fine=1000 + 100 * k,
                           euler_deg=(0.0, 0.0, yaw_deg), free_acc_m_s2=(0.0, 0.0, 0.0),
-                          status_word=3))
+                          status_word=status))
 
 
 def test_wakeup_is_answered_and_the_output_is_configured() -> None:
@@ -139,3 +139,25 @@ def test_a_non_finite_yaw_is_not_a_sample_and_does_not_keep_the_imu_fresh(bad: f
     assert not s.fresh(0.50, 0.2)
     (ok,) = s.feed(sample(40, 12.0), 0.51)  # the counter ran on: no samples were lost
     assert ok.yaw_rad == pytest.approx(math.radians(12.0)) and s.stats.lost_samples == 0
+
+
+def test_yaw_is_not_used_while_the_mti_says_its_filter_is_not_valid() -> None:
+    """Status word bit 1 clear (the orientation filter converging after power-up): not a
+    sample and not fresh, told once; the device is talking, so no silence restart."""
+    s = ImuSession(rate_hz=100, silence_restart_s=1.0)
+    measuring(s)
+    t = 0.1
+    for k in range(20):  # 2 s of samples saying "not valid" (self-test bit only)
+        t = 0.1 + 0.1 * (k + 1)
+        assert s.feed(b"".join(sample(10 * k + i, status=1) for i in range(10)), t) == []
+        s.poll(t)
+    assert s.state is ImuState.MEASURING and not sent(s)  # not re-configured
+    assert s.stats.filter_invalid == 200 and s.stats.samples == 0
+    assert not s.fresh(t, 0.5)
+    assert [e.code for e in s.events] == ["READY", "FILTER"] and s.events[-1].error
+    assert "0x00000001" in s.events[-1].text
+    (ok,) = s.feed(sample(200, 12.0), t + 0.01)  # valid: used again, said once
+    assert ok.yaw_rad == pytest.approx(math.radians(12.0)) and s.fresh(t + 0.01, 0.5)
+    s.feed(sample(201), t + 0.02)
+    assert [e.code for e in s.events] == ["READY", "FILTER", "FILTER.OK"]
+    assert not s.events[-1].error and s.stats.lost_samples == 0

@@ -330,3 +330,15 @@ def test_polling_rarely_gives_the_same_bytes_as_polling_at_every_event() -> None
     samples = [m for _, m in decode_xbus([(0.0, stream_rare)]) if isinstance(m, MtData2)]
     assert len(samples) == pytest.approx(73 + 150, abs=3)  # 0.5-1.23 s and 1.5-3 s at 100 Hz
     assert stream_rare == stream_every
+
+
+def test_the_filter_valid_bit_is_clear_while_the_filter_settles() -> None:
+    _, _, dev = imu(SimConfig(imu_filter_settle_s=1.0))
+    configure(dev, EULER_CFG, 0.1)
+    data = stream(dev, 0.5, 1.5)  # measuring from 0.5 s to 2 s after power-up at 0
+    words = [(t, m.status_word) for t, m in data]
+    assert {w for t, w in words if t < 0.99} == {0x1}  # self-test ok, filter not valid
+    assert {w for t, w in words if t > 1.02} == {0x3}
+    _, _, settled = imu()
+    configure(settled, EULER_CFG, 0.1)
+    assert {m.status_word for _, m in stream(settled, 0.5, 0.5)} == {0x3}  # the default: 0 s

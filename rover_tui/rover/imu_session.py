@@ -20,8 +20,8 @@ as a failed try); then the IMU is FAILED (a ``DeviceEvent``) and bring-up starts
 Sample time. The MTi stamps each sample with SampleTimeFine (10 kHz ticks). The runner
 maps it to its own clock with the offset ``min(t_read - frame_uart - ticks / 10 kHz)``
 over the last ``offset_window`` samples: the sample read soonest after it was sent gives
-the offset, so the loop's read latency (the runner reads the IMU once per control tick, 20-100 ms)
-does not enter the sample times. Without SampleTimeFine, ``t_read - frame_uart``.
+the offset, so the loop's read latency (the runner reads the IMU once per control tick,
+20-100 ms) does not enter the sample times. Without SampleTimeFine, ``t_read - frame_uart``.
 
 Trust. A sample whose status word has the filter-valid bit (1) clear is not used: the
 MTi says its orientation is not to be trusted (its filter converging after power-up). It

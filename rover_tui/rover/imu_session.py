@@ -27,7 +27,8 @@ Trust. A sample whose status word has the filter-valid bit (1) clear is not used
 MTi says its orientation is not to be trusted (its filter converging after power-up). It
 does not make the IMU fresh, so a running mission stops safely as for a silent IMU, but it
 counts as the device talking (no silence restart, which would only restart the filter).
-The change is told once each way (``FILTER`` as an error, ``FILTER.OK``). A NaN or
+The change is told once each way (``FILTER``, an error when the filter was valid before,
+not while it first settles; ``FILTER.OK``). A NaN or
 infinite yaw is not used either (``bad_yaw``), and does not count as the device talking.
 """
 
@@ -298,11 +299,12 @@ class ImuSession:
                 self._last_read_s = t_read
                 self.stats.filter_invalid += 1
                 if self._filter_ok is not False:
-                    self._filter_ok = False
+                    # Valid before: an error. From the start (settling): worth a line only.
                     self.events.append(DeviceEvent(
                         t_read, "imu", "FILTER", "the MTi reports its orientation filter not"
                         f" valid (status word 0x{status_word:08X}): its yaw is not used until"
-                        " it is", error=True))
+                        " it is", error=self._filter_ok is True))
+                    self._filter_ok = False
                 return None
             if self._filter_ok is not True:
                 if self._filter_ok is False:

@@ -154,10 +154,13 @@ def test_yaw_is_not_used_while_the_mti_says_its_filter_is_not_valid() -> None:
     assert s.state is ImuState.MEASURING and not sent(s)  # not re-configured
     assert s.stats.filter_invalid == 200 and s.stats.samples == 0
     assert not s.fresh(t, 0.5)
-    assert [e.code for e in s.events] == ["READY", "FILTER"] and s.events[-1].error
+    assert [e.code for e in s.events] == ["READY", "FILTER"]
+    assert not s.events[-1].error  # settling from the start: a line, not an alarm
     assert "0x00000001" in s.events[-1].text
     (ok,) = s.feed(sample(200, 12.0), t + 0.01)  # valid: used again, said once
     assert ok.yaw_rad == pytest.approx(math.radians(12.0)) and s.fresh(t + 0.01, 0.5)
     s.feed(sample(201), t + 0.02)
     assert [e.code for e in s.events] == ["READY", "FILTER", "FILTER.OK"]
     assert not s.events[-1].error and s.stats.lost_samples == 0
+    assert s.feed(sample(202, status=1), t + 0.03) == []  # valid, then not: an error
+    assert s.events[-1].code == "FILTER" and s.events[-1].error

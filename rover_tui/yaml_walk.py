@@ -118,6 +118,14 @@ class Walker:
             out[key] = (k, v)
         return out
 
+    def mapping_or_none(
+        self, node: yaml.Node, path: str, allowed: tuple[str, ...] | None
+    ) -> dict[str, tuple[yaml.Node, yaml.Node]] | None:
+        """``mapping``, or None when ``node`` is no mapping at all (reported by it), so a
+        caller can tell "not a mapping" from "an empty one"."""
+        items = self.mapping(node, path, allowed)
+        return items if isinstance(node, yaml.MappingNode) else None
+
     def sequence(self, node: yaml.Node, path: str) -> list[yaml.Node] | None:
         self.note(path, node)
         if not isinstance(node, yaml.SequenceNode):

@@ -332,8 +332,8 @@ def _fields(r: Walker, node: yaml.Node, path: str, allowed: tuple[str, ...]
             ) -> dict[str, yaml.Node] | None:
     """{key: value node} of a mapping (unknown and duplicate keys reported); None, reported,
     for anything else."""
-    got = r.mapping(node, path, allowed)
-    return {k: v for k, (_, v) in got.items()} if isinstance(node, yaml.MappingNode) else None
+    got = r.mapping_or_none(node, path, allowed)
+    return None if got is None else {k: v for k, (_, v) in got.items()}
 
 
 def parse_site(text: str, filename: str = "<string>") -> Site:

@@ -31,19 +31,12 @@ _FAULT_KEYS = ("device", "unplug_at_s", "replug_at_s")
 _START_KEYS = ("x_cm", "y_cm", "heading_deg")
 
 
-def _mapping(w: Walker, node: yaml.Node, path: str, allowed: tuple[str, ...] | None
-             ) -> dict[str, tuple[yaml.Node, yaml.Node]] | None:
-    """``w.mapping``, or None when ``node`` is no mapping at all (reported by it)."""
-    items = w.mapping(node, path, allowed)
-    return items if isinstance(node, yaml.MappingNode) else None
-
-
 def _field(w: Walker, name: str, node: yaml.Node) -> Any:
     """The typed value of one top-level key, or None after reporting an issue."""
     if name in _INT_FIELDS:
         return w.integer(node, name)
     if name == "range_bias_mm":
-        items = _mapping(w, node, name, None)
+        items = w.mapping_or_none(node, name, None)
         if items is None:
             return None
         pairs: list[tuple[int, float]] = []
@@ -79,7 +72,7 @@ def _field(w: Walker, name: str, node: yaml.Node) -> Any:
         gains = [w.number(n, f"{name}[{i}]") for i, n in enumerate(seq)]
         return None if any(g is None for g in gains) else tuple(gains)
     if name == "start":
-        items = _mapping(w, node, name, _START_KEYS)
+        items = w.mapping_or_none(node, name, _START_KEYS)
         if items is None or not w.required(node, items, name, _START_KEYS):
             return None
         vals = {key: w.number(v, f"{name}.{key}") for key, (_, v) in items.items()}
@@ -100,7 +93,7 @@ def _list_of(w: Walker, node: yaml.Node, name: str, keys: tuple[str, ...],
     for i, item in enumerate(seq):
         path = f"{name}[{i}]"
         w.note(path, item)
-        items = _mapping(w, item, path, keys)
+        items = w.mapping_or_none(item, path, keys)
         if items is None or not w.required(item, items, path, required):
             ok = False
             continue

@@ -279,6 +279,7 @@ class ImuSampler:
         euler_deg: Vec3 | None = None
         roll = pitch = noisy_yaw = 0.0
         delta = math.radians(yaw_deg - heading_deg)  # site -> L
+        status = STATUS_OK if since_power_up_s >= self._settle_s else STATUS_SETTLING
         memo = self._recipes.get(id(due))
         recipe = memo[1] if memo is not None and memo[0] is due else self._recipe(due)
         for op, item in recipe:
@@ -309,11 +310,9 @@ class ImuSampler:
                                            s * ax + c * ay + n * normal(),
                                            n * normal())
             elif op == _OP_SW:
-                values["status_word"] = STATUS_OK if since_power_up_s >= self._settle_s \
-                    else STATUS_SETTLING
+                values["status_word"] = status
             elif op == _OP_SB:
-                values["status_byte"] = STATUS_OK if since_power_up_s >= self._settle_s \
-                    else STATUS_SETTLING
+                values["status_byte"] = status
             elif op == _OP_TEMP:
                 values["temperature_c"] = 35.0 + 0.1 * self._other.normal()
             elif op == _OP_ROT:

@@ -129,7 +129,8 @@ class LinkHealth(LiveText):
              column: bool = False) -> None:
         """``column`` (a small terminal) wins over ``compact`` (a short one)."""
         if column:
-            text = column_text(link)
+            self.show_text(column_text(link))
+        elif compact:
+            self.show_text(compact_text(link))
         else:
-            text = compact_text(link) if compact else health_text(link, detail=detail)
-        self.show_text(text)
+            self.show_text(health_text(link, detail=detail))

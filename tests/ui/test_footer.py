@@ -6,13 +6,14 @@ them all (at 80x24 the Mission screen's take two rows). (The app has no rover he
 
 from __future__ import annotations
 
-from collections.abc import Awaitable, Callable
+from collections.abc import AsyncIterator, Awaitable, Callable
 from pathlib import Path
 
 import pytest
 from textual.app import App
 from textual.binding import ActiveBinding, Binding
 from textual.pilot import Pilot
+from textual.screen import Screen
 from textual.widgets._footer import FooterKey
 
 from rover_tui.app import RoverApp
@@ -132,6 +133,15 @@ EVERY_KEY = [  # every key each screen binds, shown whenever two footer rows hol
 ]
 
 
+async def every_screen(pilot: Pilot[None], app: App[None]
+                       ) -> AsyncIterator[tuple[str, type[Screen[None]], set[str]]]:
+    """Switch to each screen of ``EVERY_KEY`` in turn: (its key, its class, its keys)."""
+    for own, kind, keys in EVERY_KEY:
+        await _press(pilot, own)
+        assert isinstance(app.screen, kind)
+        yield own, kind, keys
+
+
 @pytest.mark.parametrize("size", [(80, 24), (105, 30)], ids=lambda s: f"{s[0]}x{s[1]}")
 async def test_every_screen_lists_the_estop_the_screen_keys_and_all_its_keys(
         tmp_path: Path, size: tuple[int, int]) -> None:
@@ -140,9 +150,7 @@ async def test_every_screen_lists_the_estop_the_screen_keys_and_all_its_keys(
     the Mission keys fit one row but for the palette hint, which gives way to them."""
     app = shell(tmp_path)
     async with app.run_test(size=size) as pilot:
-        for own, kind, keys in EVERY_KEY:
-            await _press(pilot, own)
-            assert isinstance(app.screen, kind)
+        async for own, kind, keys in every_screen(pilot, app):
             where = f"{kind.__name__} at {size}"
             shown = set(check_footer(app, where))
             if size[0] >= MISSION_WIDE_COLS:

@@ -23,7 +23,7 @@ from rover_tui.widgets.state_panel import state_text
 from tests.ui.snapshot_apps.live_app import LiveApp
 from tests.ui.snapshot_apps.live_data import view_in
 from tests.ui.test_app_shell import shell
-from tests.ui.test_footer import EVERY_KEY, _press, _settle, check_footer, shown_keys
+from tests.ui.test_footer import _press, _settle, check_footer, every_screen, shown_keys
 
 SIZE = (60, 20)
 SCREEN_KEYS = {"1", "2", "3", "4"}
@@ -52,9 +52,7 @@ def check_two_rows(app: RoverApp, where: str) -> list[str]:
 async def test_every_screen_keeps_all_its_keys_on_two_footer_rows(tmp_path: Path) -> None:
     app = shell(tmp_path)
     async with app.run_test(size=SIZE) as pilot:
-        for own, kind, keys in EVERY_KEY:
-            await _press(pilot, own)
-            assert isinstance(app.screen, kind)
+        async for own, kind, keys in every_screen(pilot, app):
             where = f"{kind.__name__} at 60x20"
             shown = set(check_two_rows(app, where))
             missing = ({ESTOP_KEY, "ctrl+q"} | keys | (SCREEN_KEYS - {own})) - shown

@@ -78,9 +78,20 @@ def test_centroid_noise_free_is_close(case: tuple[np.ndarray, np.ndarray], seed:
     loc = usable(anchors, p)
     res = loc.locate(np.linalg.norm(anchors - p, axis=1), method="centroid")
     # The annuli are +-2 sigma = +-46 mm wide; their common area is centred on the point
-    # up to curvature, so the centroid is within a fraction of that.
-    assert np.linalg.norm(res.position - p) < 0.03 * max(1.0, gdop(anchors, p))
+    # up to curvature, so the centroid is within a fraction of that. Outside the anchors
+    # the area can be a long curved sliver whose centroid lies off the point (anchors (0, 1),
+    # (3, 2), (-2, 0) and the point (-3, 0): 30 cm): then its own chi-square test must
+    # flag it as suspect.
+    close = np.linalg.norm(res.position - p) < 0.03 * max(1.0, gdop(anchors, p))
+    assert close or res.suspect, res
     check_covariance(res.covariance)
+
+
+def test_a_biased_centroid_outside_the_anchors_says_it_is_suspect() -> None:
+    """The counterexample Hypothesis found to "the noise-free centroid is close"."""
+    anchors, p = np.array([(0.0, 1.0), (3.0, 2.0), (-2.0, 0.0)]), np.array([-3.0, 0.0])
+    res = Locator(anchors).locate(np.linalg.norm(anchors - p, axis=1), method="centroid")
+    assert np.linalg.norm(res.position - p) > 0.2 and res.suspect
 
 
 @given(st.one_of(layout(2), layout(3)), st.integers(0, 2**32 - 1))

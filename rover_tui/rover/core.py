@@ -211,6 +211,8 @@ class RoverCore:
             on_imu = self.nav.on_imu
             for t, yaw, pc, _ in self.imu.feed(data, t_s):  # ImuSample: 100 a second
                 on_imu(t, yaw, pc)
+            if self.imu.unused:
+                self.nav.on_imu_unused(self.imu.take_unused())
             out = self.imu.take_output()
             if out:
                 self._writes["imu"].append(out)

@@ -30,6 +30,8 @@ counts as the device talking (no silence restart, which would only restart the f
 The change is told once each way (``FILTER``, an error when the filter was valid before,
 not while it first settles; ``FILTER.OK``). A NaN or
 infinite yaw is not used either (``bad_yaw``), and does not count as the device talking.
+Both kinds are kept in ``unused`` (``take_unused``) for the run log, which holds every
+sample the MTi sent, used or not.
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ _STF_WRAP = 2**32
 # the frame's length), not as an MtData2 (building that cost more than the rest).
 _SAMPLE_FIELDS = ("euler_deg", "sample_time_fine", "packet_counter", "status_word")
 _FILTER_VALID = 0x2  # status word bit 1: the MTi's orientation filter has a valid solution
+_MAX_UNUSED = 1000  # unused samples held for take_unused (10 s at 100 Hz)
 
 
 class ImuState(Enum):
@@ -77,6 +80,17 @@ class ImuState(Enum):
     CONFIGURING = "configuring"
     MEASURING = "measuring"
     FAILED = "failed"
+
+
+class UnusedImuSample(NamedTuple):
+    """A sample the session did not use, for the log: ``why`` is "filter" (the status word's
+    filter-valid bit clear) or "yaw" (not finite)."""
+
+    t_s: float
+    yaw_rad: float  # as sent (may be NaN or infinite), wrapped when finite
+    packet_counter: int | None
+    status_word: int | None
+    why: str
 
 
 class ImuSample(NamedTuple):  # a NamedTuple: made for every sample, 100 a second
@@ -131,6 +145,7 @@ class ImuSession:
         self.device_id: int | None = None
         self.last_sample_t_s: float | None = None
         self.last_yaw_rad: float | None = None
+        self.unused: list[UnusedImuSample] = []  # since the last take_unused
         self._entries = output_configuration(rate_hz)
         self._decoder = MtData2RowDecoder(_SAMPLE_FIELDS)
         self._out: list[bytes] = []
@@ -164,6 +179,10 @@ class ImuSession:
                                            error=True))
         self.state = ImuState.OFFLINE
         self._out.clear()
+
+    def take_unused(self) -> list[UnusedImuSample]:
+        unused, self.unused = self.unused, []
+        return unused
 
     def take_output(self) -> bytes:
         out = b"".join(self._out)
@@ -298,6 +317,8 @@ class ImuSession:
                 # power-up): not a sample, but the device is talking (no silence restart).
                 self._last_read_s = t_read
                 self.stats.filter_invalid += 1
+                self._unused(UnusedImuSample(t, _wrapped(math.radians(euler_deg[2])), pc,
+                                             status_word, "filter"))
                 if self._filter_ok is not False:
                     # Valid before: an error. From the start (settling): worth a line only.
                     self.events.append(DeviceEvent(
@@ -315,6 +336,7 @@ class ImuSession:
             # Not a sample: the yaw filter and the EKF would drop it, but it must not keep
             # the IMU "fresh" either, or a device sending only these would never fault.
             self.stats.bad_yaw += 1
+            self._unused(UnusedImuSample(t, math.radians(euler_deg[2]), pc, status_word, "yaw"))
             return None
         yaw = math.radians(euler_deg[2])
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))
@@ -323,6 +345,10 @@ class ImuSession:
         self.last_sample_t_s = t
         self.last_yaw_rad = yaw
         return ImuSample(t, yaw, pc, status_word)
+
+    def _unused(self, sample: UnusedImuSample) -> None:
+        if len(self.unused) < _MAX_UNUSED:  # bounded for a caller that never takes them
+            self.unused.append(sample)
 
     def _offset(self, candidate: float) -> float:
         """Sliding-window minimum of (read - uart - device) times (a monotone deque)."""
@@ -335,3 +361,9 @@ class ImuSession:
         while q[0][0] <= n - self._offset_window:
             q.popleft()
         return q[0][1]
+
+
+def _wrapped(yaw_rad: float) -> float:
+    """``yaw_rad`` in (-pi, pi] as a used sample's (NaN or infinite: as it is)."""
+    return math.atan2(math.sin(yaw_rad), math.cos(yaw_rad)) if math.isfinite(yaw_rad) \
+        else yaw_rad

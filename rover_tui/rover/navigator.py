@@ -10,9 +10,9 @@ writes its own inputs and outputs to the run log, in the order it handles them, 
 the same decisions (the same estimates, bit for bit).
 
 Initialisation (EKF): once accepted ranges from at least three anchors (every anchor of
-a 3- or 4-anchor site, any four of a larger one) have arrived within ``init_window_s``, the rover (at rest
-before a mission) is located by ``SiteLocator`` and the filter starts there with an
-unknown heading. A fix that fails its chi-square test is retried with the next ranges,
+a 3- or 4-anchor site, any four of a larger one) have arrived within ``init_window_s``,
+the rover (at rest before a mission) is located by ``SiteLocator`` and the filter starts
+there with an unknown heading. A fix that fails its chi-square test is retried with the next ranges,
 up to ``max_suspect_fixes`` times. With fewer anchors answering (one switched off or out
 of range) and a plan loaded whose start every range agrees with (within
 ``START_AGREEMENT_M``), the filter starts at the plan's start instead: the operator
@@ -54,6 +54,7 @@ from rover_tui.rover.runlog import RAW_FIELDS, RunLog
 
 if TYPE_CHECKING:
     from rover_tui.nav.kf_thesis import ThesisPipeline
+    from rover_tui.rover.imu_session import UnusedImuSample
 
 START_AGREEMENT_M = 0.3  # a range within this of the plan start's: the rover is there
 START_PRIOR_STD_M = 0.1  # position std when the filter starts at the plan's start
@@ -189,6 +190,13 @@ class Navigator:
         self.executor.on_imu(t_s, yaw_rad)  # every sample: the yaw filter runs at the IMU rate
         if self.ekf is not None:
             self.ekf.add_imu_yaw(t_s, yaw_rad)
+
+    def on_imu_unused(self, samples: list[UnusedImuSample]) -> None:
+        """Samples the IMU session did not use (its filter not valid, a yaw not finite): to
+        the log only, so it holds every sample the MTi sent."""
+        if self.log is not None:
+            for s in samples:
+                self.log.imu_unused(s.t_s, s.yaw_rad, s.packet_counter, s.status_word, s.why)
 
     def on_device(self, t_s: float, device: str, lost: bool, why: str = "") -> None:
         """A device's port was lost (``why``: for the fault a leg that needs it gets at its

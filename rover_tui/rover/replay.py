@@ -52,7 +52,7 @@ from rover_tui.rover.runlog import (
 
 # Kinds a replay knows but feeds nothing from: "truth" is compared with, the rest is for
 # people. Any other kind besides the inputs is unknown (a newer runner's): skipped, noted.
-_NO_INPUT_KINDS = frozenset({"hdr", "param", "ev", "truth", "end", "auth"})
+_NO_INPUT_KINDS = frozenset({"hdr", "param", "ev", "truth", "end", "auth", "imu_unused"})
 _LINES_LISTED = 5  # per unknown kind, in its note
 
 

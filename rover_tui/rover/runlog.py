@@ -9,6 +9,8 @@ and IMU samples)::
     dev    an RCM / IMU port lost or open again (an input of the navigation core)
     rng    a range: raw RANGE_INFO fields, the policy's assessment, the filter's innovation
     imu    an IMU sample: yaw (rad), packet counter
+    imu_unused  an IMU sample not used (``why``: "filter": the status word ``sw`` says the
+           MTi's filter is not valid; "yaw": not finite, written null); not an input
     tick   a control cycle: estimate (or none), wheel command, executor state
     op     an operator command (from the host, or the link-loss policy) and its result
     plan   plan bytes received (hex) and whether they were loaded
@@ -36,13 +38,13 @@ The hot records (rng, imu, tick) are formatted by hand: the runner writes ~216 l
 Crash safety: records are collected as whole lines and written with one ``write`` per
 flush, so the runner never leaves half a line of its own in the file (only the kernel can:
 a full disk, or a kill in the middle of a large write). ``flush_due`` (every control tick)
-writes at the first tick ``FLUSH_INTERVAL_S`` (0.1 s, 5 ticks at 50 Hz: ~10 writes a
-second instead of 50) after the last write, and at the next tick after any rare record
-(header, operator command, plan, parameter, event, end), as before. So a crash or a kill
-loses at most the last 0.1 s of ranges, IMU samples and ticks, never an operator command
-or an event from an earlier tick; ``close`` writes everything. No fsync, which would stall
-the loop on an SD card: a power cut can additionally lose what the kernel had not written
-back, but never leaves a hole.
+writes at the first tick ``FLUSH_INTERVAL_S`` (0.1 s: every tick at the 10 Hz cruise rate,
+every fifth at the 50 Hz fine rate: ~10 writes a second) after the last write, and at the
+next tick after any rare record (header, operator command, plan, parameter, event, end).
+So a crash or a kill loses at most the last 0.1 s of ranges, IMU samples and ticks, never
+an operator command or an event from an earlier tick; ``close`` writes everything. No
+fsync, which would stall the loop on an SD card: a power cut can additionally lose what
+the kernel had not written back, but never leaves a hole.
 ``read_log`` accepts a torn last line and reports it; a bad line anywhere else is
 corruption (``LogError``). So ``records[i]`` is line ``i + 1`` of the file, which lets a
 reader name the line of a record it cannot use.
@@ -147,6 +149,14 @@ class RunLog:
     def imu(self, t_s: float, yaw_rad: float, packet_counter: int | None) -> None:
         pc = "null" if packet_counter is None else str(packet_counter)
         self._put(f'{{"k":"imu","t":{_f(t_s)},"yaw":{_f(yaw_rad)},"pc":{pc}}}\n')
+
+    def imu_unused(self, t_s: float, yaw_rad: float, packet_counter: int | None,
+                   status_word: int | None, why: str) -> None:
+        """An IMU sample the runner did not use (``why``: "filter", "yaw"); not an input."""
+        pc = "null" if packet_counter is None else str(packet_counter)
+        sw = "null" if status_word is None else str(status_word)
+        self._put(f'{{"k":"imu_unused","t":{_f(t_s)},"yaw":{_f(yaw_rad)},"pc":{pc},'
+                  f'"sw":{sw},"why":{json.dumps(why)}}}\n')
 
     def range(self, t_s: float, t_read_s: float, raw: tuple[int, ...], accepted: bool,
               range_m: float, sigma_m: float, why: str, predicted_m: float | None,

@@ -135,6 +135,10 @@ def test_a_non_finite_yaw_is_not_a_sample_and_does_not_keep_the_imu_fresh(bad: f
     assert len(s.feed(sample(0), 0.10)) == 1
     got = s.feed(b"".join(sample(k, bad) for k in range(1, 40)), 0.50)
     assert got == [] and s.stats.bad_yaw == 39 and s.stats.samples == 1
+    unused = s.take_unused()  # for the log: every sample the MTi sent
+    assert [u.packet_counter for u in unused] == list(range(1, 40))
+    assert {u.why for u in unused} == {"yaw"} and not any(math.isfinite(u.yaw_rad) for u in unused)
+    assert all(a.t_s < b.t_s for a, b in itertools.pairwise(unused)) and s.take_unused() == []
     assert s.last_sample_t_s is not None and s.last_sample_t_s < 0.2
     assert not s.fresh(0.50, 0.2)
     (ok,) = s.feed(sample(40, 12.0), 0.51)  # the counter ran on: no samples were lost
@@ -153,6 +157,10 @@ def test_yaw_is_not_used_while_the_mti_says_its_filter_is_not_valid() -> None:
         s.poll(t)
     assert s.state is ImuState.MEASURING and not sent(s)  # not re-configured
     assert s.stats.filter_invalid == 200 and s.stats.samples == 0
+    unused = s.take_unused()  # kept for the log, as sent: yaw 10 deg, status word 1
+    assert len(unused) == 200 and {(u.why, u.status_word) for u in unused} == {("filter", 1)}
+    assert all(u.yaw_rad == pytest.approx(math.radians(10.0)) for u in unused)
+    assert [u.packet_counter for u in unused] == list(range(200))
     assert not s.fresh(t, 0.5)
     assert [e.code for e in s.events] == ["READY", "FILTER"]
     assert not s.events[-1].error  # settling from the start: a line, not an alarm
@@ -163,4 +171,15 @@ def test_yaw_is_not_used_while_the_mti_says_its_filter_is_not_valid() -> None:
     assert [e.code for e in s.events] == ["READY", "FILTER", "FILTER.OK"]
     assert not s.events[-1].error and s.stats.lost_samples == 0
     assert s.feed(sample(202, status=1), t + 0.03) == []  # valid, then not: an error
+    assert [u.packet_counter for u in s.take_unused()] == [202]
     assert s.events[-1].code == "FILTER" and s.events[-1].error
+
+
+def test_unused_samples_not_taken_are_bounded() -> None:
+    """A caller that never takes them (a test, a tool) does not grow the session forever."""
+    s = ImuSession(rate_hz=100)
+    measuring(s)
+    for k in range(12):
+        s.feed(b"".join(sample(100 * k + i, status=1) for i in range(100)), 1.0 + k)
+    assert s.stats.filter_invalid == 1200 and len(s.unused) == 1000
+    assert s.unused[0].packet_counter == 0  # the first ones: the start of the trouble

@@ -71,6 +71,27 @@ def test_a_lost_device_is_an_input_the_replay_feeds(tmp_path: Path) -> None:
     assert run.core.nav.devices_lost == {}
 
 
+def test_the_samples_the_runner_did_not_use_are_in_the_log_and_not_replayed(
+        tmp_path: Path) -> None:
+    """While the MTi's filter settles its samples are not used, but the log holds them
+    (``imu_unused``, with the status word); a replay knows the kind and skips it."""
+    from rover_tui.sim.config import SimConfig
+
+    path = tmp_path / "settle.jsonl"
+    run, s = run_mission("straight-3m", sim=SimConfig(imu_filter_settle_s=2.0), log_path=path)
+    assert s["status"] == "completed", s
+    log = read_log(path)
+    unused = list(log.of_kind("imu_unused"))
+    assert len(unused) == run.core.imu.stats.filter_invalid > 100
+    assert {(r["why"], r["sw"] & 0x2) for r in unused} == {("filter", 0)}
+    assert all(isinstance(r["yaw"], float) and isinstance(r["pc"], int) for r in unused)
+    first_used = next(log.of_kind("imu"))["t"]
+    assert max(r["t"] for r in unused) < first_used  # settling, then used
+    rep = replay(path)
+    assert rep.exact and rep.final_state == "COMPLETED", rep.as_dict()
+    assert not any("unknown kind" in n for n in rep.notes), rep.notes
+
+
 def test_replay_notices_a_changed_navigation_core(square_log: Path, tmp_path: Path) -> None:
     lines = square_log.read_text().splitlines()
     hdr = json.loads(lines[0])

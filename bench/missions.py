@@ -38,11 +38,11 @@ interpreter (the floor under any Python loop at that rate), then Part 2's runner
 control 10, 20 and 50 Hz, with the IMU at 100 and 50 Hz, idle (no mission; with and
 without the telemetry and range streams), and alone on a CPU (the bridge and the operator
 on the other), with that CPU idle between ticks or kept awake by a ``SCHED_IDLE`` busy loop
-(the difference: what waking an idle vCPU costs, the hypervisor's share), in alternating rounds (a VM's
-run-to-run noise is ~20 %: compare medians of alternating runs, never one pair); then the
-pages of memory the runner touches per tick (root only) and the extra CPU a page costs when
-it is touched cold, right after a sleep: a large part of why a tick after a 100 ms sleep
-costs several times what the same work costs in the simulator's warm loop.
+(the difference: what waking an idle vCPU costs, the hypervisor's share), in alternating
+rounds (a VM's run-to-run noise is ~20 %: compare medians of alternating runs, never one
+pair); then the pages of memory the runner touches per tick (root only) and the extra CPU a
+page costs when it is touched cold, right after a sleep: a large part of why a tick after a
+100 ms sleep costs several times what the same work costs in the simulator's warm loop.
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@ The Mission screen's editor text is the document (``host.drafts`` reads and writ
 This module owns the decisions the screen makes about that text: the text a new mission
 starts from, whether the text is a valid mission (every issue, or the parsed mission),
 the plan drawn for it, the verdict the status line shows, and whether the plan the rover
-accepted is still the one in the editor. The screen only renders the answers, so they are tested here without Textual and
-the screen holds no mission logic.
+accepted is still the one in the editor. The screen only renders the answers, so they are
+tested here without Textual and the screen holds no mission logic.
 """
 
 from __future__ import annotations

@@ -462,7 +462,8 @@ class Fragment:
 
     @classmethod
     def _unpack(cls, r: Reader) -> Fragment:
-        inner, mid, idx, count = r.u8("inner_type"), r.u16("message_id"), r.u8("index"), r.u8("count")
+        inner, mid, idx, count = (r.u8("inner_type"), r.u16("message_id"), r.u8("index"),
+                                  r.u8("count"))
         data = r.blob8("data")
         if inner == MsgType.FRAGMENT or inner not in _TYPES:
             raise PayloadInvalid("bad_payload", f"Fragment.inner_type: {inner}")

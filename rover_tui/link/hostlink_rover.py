@@ -93,7 +93,6 @@ _SAFE_COMMANDS = frozenset({OperatorCommand.ESTOP, OperatorCommand.ABORT,
 _HOST_LINK_OK = int(TelemetryFlags.HOST_LINK_OK)
 
 
-
 class RoverEndpoint:
     """The rover's end of the link for one boot (construct a new one after a reboot)."""
 
@@ -375,7 +374,6 @@ class RoverEndpoint:
             self._plans.on_commit(msg, now_s, events)
         elif isinstance(msg, Unsupported):
             events.append(PeerUnsupported(msg.msg_type, msg.version, msg.seq, now_s))
-
 
     def _on_command(self, msg: Command, frame_seq: int, now_s: float,
                     events: list[RoverEvent]) -> None:

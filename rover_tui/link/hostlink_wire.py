@@ -53,7 +53,6 @@ Signer: TypeAlias = Callable[[bytes], bytes]
 8-byte tag; ``hostlink_auth.make_signer`` builds one from a key, direction and boot id."""
 
 
-
 def crc16(data: bytes) -> int:
     """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout); §3."""
     return binascii.crc_hqx(data, 0xFFFF)

@@ -35,9 +35,10 @@ otherwise DRIVING. On STOPPED/TURNING the speed relaxes to 0 and, once the drive
 settled (``zupt_settle_s``), a zero-velocity pseudo-measurement ``v = 0`` (sigma
 ``zupt_sigma_m_s``) keeps it there, so a stopped or turning rover cannot drift. It is
 applied at a predict whenever it still says something (var(v) > 2 sigma^2 or |v| > sigma,
-``zupt_needed``: every ~7th range at 113 Hz), which pins v as well as every time would. On a change to DRIVING the speed relaxes to ``gain * mean PWM`` where the gain (m/s
-per %) is learnt from the end of the previous driving segment (the first time:
-``nominal_speed_m_s``, the thesis's 7 cm/s, with ``nominal_speed_std_m_s``).
+``zupt_needed``: every ~7th range at 113 Hz), which pins v as well as every time would. On a
+change to DRIVING the speed relaxes to ``gain * mean PWM`` where the gain (m/s per %) is
+learnt from the end of the previous driving segment (the first time: ``nominal_speed_m_s``,
+the thesis's 7 cm/s, with ``nominal_speed_std_m_s``).
 
 Range update, 3-D geometry (anchor height minus rover antenna height = ``dz``)::
 
@@ -421,7 +422,6 @@ class RangeEkf:
             self._wheels.pop(0)
         self._drive = final
         self._t_s = t_s
-
 
     # -- range update -------------------------------------------------------------------------
 

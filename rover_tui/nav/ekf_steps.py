@@ -218,7 +218,6 @@ def ekf_update_range(
     return x_post, P_post, h, y, S
 
 
-
 def state_estimate(
     t_s: float,
     x: FloatArray,

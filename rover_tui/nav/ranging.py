@@ -342,6 +342,8 @@ _NO_FLAGS: frozenset[str] = frozenset()
 def _reject(anchor_id: int, flags: set[str], reason: str, range_m: float = _NAN,
             sigma_m: float = _NAN) -> RangeAssessment:
     return RangeAssessment(anchor_id, False, range_m, sigma_m, reason, frozenset(flags))
+
+
 _ACTION_FLAGS = frozenset({"nlos", "long_rise", "snr_low", "saturated"})  # flags with a rule
 
 
@@ -393,9 +395,8 @@ def assess(
     sigma_m = max(policy.sigma_floor_mm, policy.sigma_err_scale * err_mm) / 1000.0
 
     if policy.max_err_mm is not None and err_mm > policy.max_err_mm:
-        return _reject(anchor_id, flags, 
-            f"error estimate {err_mm:.0f} mm > {policy.max_err_mm:.0f} mm", range_m, sigma_m
-        )
+        return _reject(anchor_id, flags, f"error estimate {err_mm:.0f} mm > "
+                       f"{policy.max_err_mm:.0f} mm", range_m, sigma_m)
     if not flags.isdisjoint(_ACTION_FLAGS):  # most readings carry none of them
         checks: list[tuple[str, FlagAction, str]] = [
             ("nlos", policy.nlos, "NLOS flag"),

@@ -365,7 +365,8 @@ def parse_site(text: str, filename: str = "<string>") -> Site:
     if "anchors" in top:
         seq = top["anchors"]
         if not isinstance(seq, yaml.SequenceNode):
-            r.issue(f"expected a list of anchors; got {kind_of(seq, r.scalar(seq))}", seq, "anchors")
+            r.issue(f"expected a list of anchors; got {kind_of(seq, r.scalar(seq))}", seq,
+                    "anchors")
         else:
             for i, item in enumerate(seq.value):
                 path = f"anchors[{i}]"

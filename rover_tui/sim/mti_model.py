@@ -127,7 +127,8 @@ def apply_output_configuration(
 
 def factory_output(rate_hz: int) -> tuple[OutputItem, ...]:
     """The factory configuration: packet counter and quaternion at ``rate_hz`` (§2.1)."""
-    return apply_output_configuration([(Xdi.PACKET_COUNTER, _RATE_MAX), (Xdi.QUATERNION, rate_hz)])[0]
+    return apply_output_configuration([(Xdi.PACKET_COUNTER, _RATE_MAX),
+                                       (Xdi.QUATERNION, rate_hz)])[0]
 
 
 def items_due(items: tuple[OutputItem, ...], tick: int) -> tuple[OutputItem, ...]:
@@ -223,9 +224,12 @@ def to_sensor(q: Quat, v: Vec3) -> Vec3:
     x, y, z = v
     # rows of R_LS^T
     return (
-        (1 - 2 * (q2 * q2 + q3 * q3)) * x + 2 * (q1 * q2 + q0 * q3) * y + 2 * (q1 * q3 - q0 * q2) * z,
-        2 * (q1 * q2 - q0 * q3) * x + (1 - 2 * (q1 * q1 + q3 * q3)) * y + 2 * (q2 * q3 + q0 * q1) * z,
-        2 * (q1 * q3 + q0 * q2) * x + 2 * (q2 * q3 - q0 * q1) * y + (1 - 2 * (q1 * q1 + q2 * q2)) * z,
+        (1 - 2 * (q2 * q2 + q3 * q3)) * x + 2 * (q1 * q2 + q0 * q3) * y
+        + 2 * (q1 * q3 - q0 * q2) * z,
+        2 * (q1 * q2 - q0 * q3) * x + (1 - 2 * (q1 * q1 + q3 * q3)) * y
+        + 2 * (q2 * q3 + q0 * q1) * z,
+        2 * (q1 * q3 + q0 * q2) * x + 2 * (q2 * q3 - q0 * q1) * y
+        + (1 - 2 * (q1 * q1 + q2 * q2)) * z,
     )  # fmt: skip
 
 
@@ -261,7 +265,8 @@ class ImuSampler:
         self._gyro = bank.stream("imu.gyro")
         self._acc = bank.stream("imu.acc")
         self._other = bank.stream("imu.mag_temperature")
-        self._recipes: dict[int, tuple[tuple[OutputItem, ...], tuple[tuple[int, OutputItem], ...]]] = {}
+        self._recipes: dict[int, tuple[tuple[OutputItem, ...],
+                                       tuple[tuple[int, OutputItem], ...]]] = {}
 
     def yaw_true_deg(self, truth: TruthState, since_power_up_s: float) -> float:
         """The noise-free IMU yaw (ENU), unwrapped."""

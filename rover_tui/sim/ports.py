@@ -168,6 +168,8 @@ class SimPort:
                     "device reports readiness to read but returned no data "
                     "(device disconnected or multiple access on port?)"
                 )
-            raise serial.SerialException(f"write failed: [Errno 5] Input/output error ({self.port})")
+            raise serial.SerialException(
+                f"write failed: [Errno 5] Input/output error ({self.port})"
+            )
         if not self._open:
             raise serial.PortNotOpenError()

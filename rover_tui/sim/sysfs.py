@@ -63,7 +63,8 @@ DEFAULT_CHANNELS: tuple[MotorChannel, ...] = (
 )
 
 
-def make_fake_sysfs(root: str | Path, channels: tuple[MotorChannel, ...] = DEFAULT_CHANNELS) -> Path:
+def make_fake_sysfs(root: str | Path,
+                    channels: tuple[MotorChannel, ...] = DEFAULT_CHANNELS) -> Path:
     """Create (or reset) the tree under ``root`` as right after export; returns ``root``."""
     base = Path(root)
     for ch in channels:

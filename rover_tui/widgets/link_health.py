@@ -63,7 +63,8 @@ def health_text(link: LinkView, *, detail: bool = False) -> Text:
         text.append(f"rx {link.frames_received} tx {link.frames_sent} lost {link.frames_lost}")
         text.append("\nboot ", style="bold")
         text.append("-" if link.boot_id is None else f"0x{link.boot_id:08X}")
-        if link.transport_detail and link.transport_detail != link.url:  # one line (the panel's height follows its line count)
+        # one line (the panel's height follows its line count)
+        if link.transport_detail and link.transport_detail != link.url:
             said = link.transport_detail
             said = said if len(said) <= _DETAIL_COLS else said[:_DETAIL_COLS - 1] + "…"
             text.append("\n")

@@ -322,7 +322,8 @@ def test_unknown_reason_code_keeps_the_frame() -> None:
     payload = struct.pack(">IBBBBB", 4, MsgType.COMMAND, OperatorCommand.PAUSE, 0, 99, 0)
     got = LinkDecoder().feed(build_frame(MsgType.COMMAND_ACK, 1, payload))
     assert isinstance(got[0], LinkFrame)
-    assert got[0].msg == CommandAck(4, MsgType.COMMAND, OperatorCommand.PAUSE, False, Reason.UNKNOWN)
+    assert got[0].msg == CommandAck(4, MsgType.COMMAND, OperatorCommand.PAUSE, False,
+                                    Reason.UNKNOWN)
 
 
 def test_flush_reports_a_partial_frame_as_truncated() -> None:

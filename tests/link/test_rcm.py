@@ -120,7 +120,8 @@ def test_golden_decode_inside_junk(msg: rcm.RcmMessage, frame: bytes) -> None:
 # --- every message type, both directions -------------------------------------------------
 
 EXAMPLES: list[rcm.RcmMessage] = [
-    rcm.SetConfigRequest(9, rcm.RcmConfig(0xFFFF_FFFE, 10, 0x83, 10, -2**31, 2**31 - 1, 0x3FF, 0, 3)),
+    rcm.SetConfigRequest(9, rcm.RcmConfig(0xFFFF_FFFE, 10, 0x83, 10, -2**31, 2**31 - 1, 0x3FF,
+                                          0, 3)),
     rcm.SetConfigConfirm(9, 5),
     rcm.GetConfigRequest(0xFFFF),
     rcm.GetConfigConfirm(0, rcm.RcmConfig(100, 4, 1, 6, 16500, -3, 0x10, 63, 0xAA), 2**32 - 1, 1),
@@ -387,7 +388,8 @@ def test_unknown_type_keeps_the_raw_frame() -> None:
     ("payload", "field"),
     [
         (h("0003 0001 0000006a 07 00 0000"), "antenna_mode"),  # antenna mode 7
-        (rcm.encode_payload(rcm.SetConfigRequest(1, rcm.RcmConfig(5)))[:-2] + b"\x40\x00", "tx_gain"),
+        (rcm.encode_payload(rcm.SetConfigRequest(1, rcm.RcmConfig(5)))[:-2] + b"\x40\x00",
+         "tx_gain"),
         (h("0001 0001 00000000 0007 00 00 00000000 00000000 0000 3f 00"), "node_id"),
         (h("0001 0001 00000005 0003 00 00 00000000 00000000 0000 3f 00"), "pii"),
         (h("0001 0001 00000005 0007 00 00 00000000 00000000 0000 3f 04"), "persist"),
@@ -453,7 +455,8 @@ def test_decode_frame_rejects_trailing_bytes_and_missing_sync() -> None:
         (rcm.SetConfigRequest(1, rcm.RcmConfig(106, pii=3)), "pii"),
         (rcm.SetConfigRequest(1, rcm.RcmConfig(106, persist=4)), "persist"),
         (rcm.SetConfigRequest(1, rcm.RcmConfig(106, antenna_mode=4)), "antenna_mode"),
-        (rcm.SetConfigRequest(1, rcm.RcmConfig(106, antenna_delay_a_ps=2**31)), "antenna_delay_a_ps"),
+        (rcm.SetConfigRequest(1, rcm.RcmConfig(106, antenna_delay_a_ps=2**31)),
+         "antenna_delay_a_ps"),
         (rcm.SetConfigRequest(1, "config"), "config"),  # type: ignore[arg-type]
         (rcm.ChannelizedRangeRequest(1, 1, code_channel=11), "code_channel"),
         (dataclasses.replace(THESIS_RANGE_INFO, frv_mm_s=40000), "frv_mm_s"),

@@ -427,7 +427,8 @@ messages = st.one_of(simple_messages, mtdata2_messages())
 clean_garbage = st.binary(max_size=24).map(lambda b: b.replace(b"\xfa", b""))
 
 
-def _feed_split(decoder: xbus.XbusDecoder | xbus.MtData2RowDecoder, stream: bytes, cuts: list[int]) -> list[object]:
+def _feed_split(decoder: xbus.XbusDecoder | xbus.MtData2RowDecoder, stream: bytes,
+                cuts: list[int]) -> list[object]:
     out: list[object] = []
     last = 0
     for cut in sorted(cuts) + [len(stream)]:

@@ -278,7 +278,8 @@ def test_step_timeout_faults_and_stops_on_that_update() -> None:
     i = next(k for k, o in enumerate(outs) if o.state is S.FAULT)
     assert not outs[i - 1].command.is_stop and outs[i].command == STOP
     ev = outs[i].events[0]
-    assert ev.fault is FaultKind.STEP_TIMEOUT and "step 1: the forward leg took" in ev.message, ev.message
+    assert (ev.fault is FaultKind.STEP_TIMEOUT
+            and "step 1: the forward leg took" in ev.message), ev.message
     assert f"(timeout {limit:.1f} s)" in ev.message  # the plan's leg number is not the step's
 
 

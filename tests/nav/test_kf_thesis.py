@@ -43,7 +43,8 @@ def test_thesis_parameters_are_loaded_as_stated() -> None:
     assert p.q_cm2 == 0.1 and p.q_model == "diagonal"
     assert p.r_cm2 == (16.0, 100.0)
     assert p.p0_cm2 == (160000.0, 160000.0, 49.0, 49.0)
-    # In SI: 0.1 cm^2 = 1e-5 m^2 per step whatever dt; R (4 cm)^2, (10 cm)^2; P0 (4 m)^2, (7 cm/s)^2.
+    # In SI: 0.1 cm^2 = 1e-5 m^2 per step whatever dt; R (4 cm)^2, (10 cm)^2;
+    # P0 (4 m)^2, (7 cm/s)^2.
     for dt in (0.1, 1.0):
         assert np.allclose(p.Q_si(dt), np.eye(4) * 1e-5, rtol=0, atol=1e-18)
     assert np.allclose(p.R_si(), np.diag([0.04**2, 0.10**2]))

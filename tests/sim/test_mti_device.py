@@ -111,7 +111,8 @@ def test_writes_handled_in_one_poll_are_answered_once() -> None:
     ((t_w, _),) = decode_xbus(run_device(dev, 0.1))
     for msg in (WakeUpAck(), GoToConfig(), ReqDID()):
         dev.receive(encode(msg), t_w + 0.01)
-    replies = [m for t in (t_w + 0.05, t_w + 0.5, t_w + 1.0) for _, m in decode_xbus([(t, dev.poll(t))])]
+    replies = [m for t in (t_w + 0.05, t_w + 0.5, t_w + 1.0)
+               for _, m in decode_xbus([(t, dev.poll(t))])]
     assert replies == [GoToConfigAck(), DeviceID(0x03881234)]
     assert dev.state is MtiState.CONFIG
 
@@ -129,7 +130,8 @@ def test_config_requests_and_errors() -> None:
     replies = configure(dev, EULER_CFG, 0.1)
     assert replies == [SetOutputConfigurationAck(tuple(OutputConfigEntry(*e) for e in EULER_CFG))]
     for req, ans in ((ReqDID(), DeviceID(0x03881234)), (ReqFWRev(), FirmwareRev(1, 8, 2)),
-                     (ReqProductCode(), ProductCode("MTi-3-8A7G6")), (GoToConfig(), GoToConfigAck())):
+                     (ReqProductCode(), ProductCode("MTi-3-8A7G6")),
+                     (GoToConfig(), GoToConfigAck())):
         dev.receive(encode(req), 0.5)
         assert [m for _, m in decode_xbus(run_device(dev, 0.6, 0.5))] == [ans]
     assert (dev.device_id >> 16) == 0x0388

@@ -123,7 +123,8 @@ def test_link_dir_follows_a_cable_pull(tmp_path: Path) -> None:
             os.close(fd)
 
 
-def test_cli_serves_and_writes_the_trace(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_serves_and_writes_the_trace(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
     trace = tmp_path / "trace.json"
     config = Path(__file__).resolve().parents[2] / "sim-configs" / "default.yaml"
     code = cli.main(["--config", str(config), "--start", "0,50,0", "--duration", "0.2",

@@ -263,7 +263,8 @@ def test_other_requests_are_confirmed() -> None:
 
 
 def _frame(payload: bytes) -> bytes:
-    return b"\xa5\xa5" + len(payload).to_bytes(2, "big") + payload + crc16(payload).to_bytes(2, "big")
+    return (b"\xa5\xa5" + len(payload).to_bytes(2, "big") + payload
+            + crc16(payload).to_bytes(2, "big"))
 
 
 def test_invalid_messages() -> None:

@@ -129,7 +129,8 @@ async def test_after_the_link_is_lost_state_and_telemetry_read_as_last_known(
     lost = views["link_lost"]
     age = f"{lost.data_age_s:.1f} s ago"
     banner = banner_text(lost).plain.splitlines()
-    assert banner[0] == f" f12 E-STOP  ▶ last known: RUNNING ({age})  step 3 of 8  plan 0x{lost.plan_id:08X}"
+    assert banner[0] == (f" f12 E-STOP  ▶ last known: RUNNING ({age})  step 3 of 8  "
+                         f"plan 0x{lost.plan_id:08X}")
     assert banner[1].startswith("⚠ LINK LOST")  # the pulse ("hb 4.6 s") is not shown as live
     panel = state_text(lost, heading=True)
     lines = panel.plain.splitlines()

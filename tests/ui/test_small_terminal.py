@@ -47,8 +47,6 @@ def check_two_rows(app: RoverApp, where: str) -> list[str]:
     return [k.key for k in keys]
 
 
-
-
 async def test_every_screen_keeps_all_its_keys_on_two_footer_rows(tmp_path: Path) -> None:
     app = shell(tmp_path)
     async with app.run_test(size=SIZE) as pilot:

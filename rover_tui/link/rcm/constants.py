@@ -88,7 +88,8 @@ INTERNAL_ERROR_FLAG: Final = 0x8000_0000
 
 
 def describe_confirm_status(status: int) -> str:
-    """A CONFIRM status in words: ``"success"``, ``"wrong message size"``, ``"internal error 0x12"``."""
+    """A CONFIRM status in words: ``"success"``, ``"wrong message size"``,
+    ``"internal error 0x12"``."""
     if status & INTERNAL_ERROR_FLAG:
         return f"internal error 0x{status & ~INTERNAL_ERROR_FLAG:X}"
     try:

@@ -61,7 +61,7 @@ from rover_tui.rover.host_session import HostSession
 from rover_tui.rover.imu_session import ImuSession, ImuState
 from rover_tui.rover.navigator import Navigator, NavSettings
 from rover_tui.rover.rcm_session import DeviceEvent, RangeSample, RcmSession, RcmState
-from rover_tui.rover.runlog import LOG_VERSION, RunLog
+from rover_tui.rover.runlog import LOG_VERSION, LogError, RunLog
 from rover_tui.rover.telemetry import (
     RangeReport,
     StreamScheduler,
@@ -141,6 +141,7 @@ class RoverCore:
         self.motors_ok = True
         self.auth_rejections = 0
         self.closed = False
+        self._log_failure_told = False
         self._host_dirty = False
         self.executor_history: list[tuple[EventKind, str]] = []
         self._fix: tuple[float, float, float] | None = None  # x, y, time of its data
@@ -323,6 +324,10 @@ class RoverCore:
         self._collect(now_s)
         if self.log is not None:
             self.log.flush_due(now_s)  # whole lines, every runlog.FLUSH_INTERVAL_S
+            if self.log.failure is not None and not self._log_failure_told:
+                self._log_failure_told = True  # once: the log takes nothing more
+                self._event(now_s, LogLevel.ERROR, "LOG.FAILED", self.log.failure)
+                self._collect(now_s)
         return self.wheels
 
     def _fuse_ranges(self) -> None:
@@ -484,6 +489,9 @@ class RoverCore:
                             nav=self.settings.to_json(), control_hz=self.config.control_hz,
                             **extra)
             self.log.flush()
+            if self.log.failure is not None:  # at start-up: the runner's error, not a note
+                raise LogError(f"{self.log.path}: cannot write the run log: "
+                               f"{self.log.os_error}")
 
     def close(self, now_s: float, reason: str) -> None:
         """Stop: the wheel command is STOP from now on; the log gets an end record."""

@@ -45,6 +45,11 @@ So a crash or a kill loses at most the last 0.1 s of ranges, IMU samples and tic
 an operator command or an event from an earlier tick; ``close`` writes everything. No
 fsync, which would stall the loop on an SD card: a power cut can additionally lose what
 the kernel had not written back, but never leaves a hole.
+A failed write (a full disk, an SD card remounted read-only, a pulled USB stick) stops
+the log, not the run: ``failure`` says why (the runner tells the operator once, as
+``LOG.FAILED``), the file keeps the records written before (it may end in a torn line),
+and nothing more is written to it, so it stays a valid prefix; ``dropped`` counts the
+records lost. (At start-up the header's write failing is the runner's error instead.)
 ``read_log`` accepts a torn last line and reports it; a bad line anywhere else is
 corruption (``LogError``). So ``records[i]`` is line ``i + 1`` of the file, which lets a
 reader name the line of a record it cannot use.
@@ -52,6 +57,7 @@ reader name the line of a record it cannot use.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import math
@@ -127,6 +133,9 @@ class RunLog:
         self._urgent = False  # a rare record is pending: flush at the next flush_due
         self._flushed_s = -math.inf
         self._why: dict[str, str] = {}
+        self.failure: str | None = None  # why writing stopped (see "A failed write")
+        self.os_error = ""  # the OS's reason for it
+        self.dropped = 0  # lines lost to the failure: unwritten then, or recorded since
 
     @property
     def closed(self) -> bool:
@@ -139,6 +148,8 @@ class RunLog:
             self.lines += 1
             if len(pending) >= _MAX_PENDING:
                 self.flush()
+        elif self.failure is not None:
+            self.dropped += 1
 
     def record(self, kind: str, t_s: float, **fields: Any) -> None:
         """A general record (rare kinds): ``{"k": kind, "t": t_s, **fields}``."""
@@ -202,16 +213,29 @@ class RunLog:
         data = "".join(self._pending).encode("utf-8")
         self._pending.clear()
         view = memoryview(data)
-        while view:  # a regular file takes it all; a pipe may take it in parts
-            view = view[os.write(self._fd, view):]
+        try:
+            while view:  # a regular file takes it all; a pipe may take it in parts
+                view = view[os.write(self._fd, view):]
+        except OSError as exc:
+            self._fail(exc, bytes(view).count(b"\n"))
+
+    def _fail(self, exc: OSError, unwritten_lines: int) -> None:
+        self.os_error = exc.strerror or str(exc)
+        self.failure = (f"{self.path}: cannot write the run log ({self.os_error}); "
+                        f"logging stopped after {self.lines - unwritten_lines} records, "
+                        "the run goes on")
+        self.dropped += unwritten_lines
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(fd)
 
     def close(self) -> None:
         if self._fd is not None:
-            try:
-                self.flush()
-            finally:
-                os.close(self._fd)
-                self._fd = None
+            self.flush()
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
 
 _DOUBLES = {n: struct.Struct(f"<{n}d") for n in (2, 10)}  # no estimate; 8 + 2 values

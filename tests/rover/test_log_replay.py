@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import errno
 import itertools
 import json
 import math
@@ -205,3 +206,83 @@ def test_the_log_is_written_in_whole_lines_every_flush_interval(tmp_path: Path) 
     last = read_log(p).records[-1]
     assert last["k"] == "tick" and last["e"] == [1.0, 2.0, 0.0, 0.0, None, None, 0.01, 0.01]
     assert p.read_bytes().endswith(b"\n")
+
+
+class _FailingWrites:
+    """``os.write`` that fails (ENOSPC) for one file after ``ok`` writes to it, optionally
+    after writing ``partial`` bytes of the failing write (a disk filling mid-write)."""
+
+    def __init__(self, path: Path, ok: int, partial: int = 0) -> None:
+        self.path, self.ok, self.partial = str(path), ok, partial
+        self.real = os.write
+        self.calls = 0
+
+    def __call__(self, fd: int, data: bytes | memoryview) -> int:
+        if os.readlink(f"/proc/self/fd/{fd}") != self.path:
+            return self.real(fd, data)
+        self.calls += 1
+        if self.calls <= self.ok:
+            return self.real(fd, data)
+        if self.partial:
+            n, self.partial = self.real(fd, bytes(data[: self.partial])), 0
+            return n
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+@pytest.mark.parametrize("partial", [0, 25])
+def test_a_failed_write_stops_the_log_and_keeps_what_was_written(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, partial: int) -> None:
+    path = tmp_path / "full.jsonl"
+    log = RunLog(path)
+    monkeypatch.setattr(os, "write", _FailingWrites(path, ok=1, partial=partial))
+    log.record("hdr", 0.0, v=1)
+    log.flush()
+    for k in range(3):
+        log.imu(0.01 * k, 0.5, k)
+    log.flush()  # fails (after 25 bytes: a torn line)
+    assert log.failure is not None and "No space left on device" in log.failure
+    assert str(path) in log.failure and "after 1 records" in log.failure
+    log.imu(0.05, 0.5, 5)  # accepted by nobody: counted, never written
+    log.record("end", 1.0)
+    log.close()
+    assert log.closed and log.dropped == 5
+    got = read_log(path)
+    assert [r["k"] for r in got.records] == ["hdr"] and got.torn_tail == bool(partial)
+
+
+def test_the_run_goes_on_when_its_log_cannot_be_written(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The disk fills 2 s into a mission: the mission completes, the operator is told once,
+    and the log is a prefix that replays exactly."""
+    path = tmp_path / "full.jsonl"
+    monkeypatch.setattr(os, "write", _FailingWrites(path, ok=20))
+    run, s = run_mission("straight-3m", log_path=path)
+    assert s["status"] == "completed", s
+    assert run.client is not None
+    failed = [e.log for e in run.client.events if e.log.code == "LOG.FAILED"]
+    assert len(failed) == 1 and failed[0].level.name == "ERROR", failed
+    assert "No space left on device" in failed[0].text and "the run goes on" in failed[0].text
+    log = read_log(path)
+    assert log.records[0]["k"] == "hdr" and log.records[-1]["k"] != "end"
+    assert 1.0 < log.records[-1]["t"] - log.records[0]["t"] < 5.0
+    rep = replay(path)
+    assert rep.exact and rep.ticks > 10, rep.as_dict()
+    assert any("no end record" in n for n in rep.notes), rep.notes
+
+
+def test_a_log_that_cannot_take_its_header_stops_the_start(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "full.jsonl"
+    monkeypatch.setattr(os, "write", _FailingWrites(path, ok=0))
+    with pytest.raises(LogError, match="cannot write the run log: No space left on device"):
+        run_mission("straight-3m", log_path=path)
+
+
+def test_the_runner_says_so_in_a_line_when_its_log_is_full_at_start() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "rover_tui.rover.cli", "--sim", "--mission",
+         str(MISSIONS / "straight-3m.yaml"), "--log", "/dev/full"],
+        cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.strip() == ("rover-runner: error: /dev/full: cannot write the run log: "
+                                   "No space left on device"), proc.stderr

@@ -12,9 +12,9 @@ the same decisions (the same estimates, bit for bit).
 Initialisation (EKF): once accepted ranges from at least three anchors (every anchor of
 a 3- or 4-anchor site, any four of a larger one) have arrived within ``init_window_s``,
 the rover (at rest before a mission) is located by ``SiteLocator`` and the filter starts
-there with an unknown heading. A fix that fails its chi-square test is retried with the next ranges,
-up to ``max_suspect_fixes`` times. With fewer anchors answering (one switched off or out
-of range) and a plan loaded whose start every range agrees with (within
+there with an unknown heading. A fix that fails its chi-square test is retried with the
+next ranges, up to ``max_suspect_fixes`` times. With fewer anchors answering (one switched
+off or out of range) and a plan loaded whose start every range agrees with (within
 ``START_AGREEMENT_M``), the filter starts at the plan's start instead: the operator
 placed the rover there. At START, if the filter does not know the heading yet,
 it is re-initialised at its estimate with the plan's start heading (the operator placed

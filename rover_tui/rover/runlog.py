@@ -221,8 +221,9 @@ class RunLog:
 
     def _fail(self, exc: OSError, unwritten_lines: int) -> None:
         self.os_error = exc.strerror or str(exc)
-        self.failure = (f"{self.path}: cannot write the run log ({self.os_error}); "
-                        f"logging stopped after {self.lines - unwritten_lines} records, "
+        written = self.lines - unwritten_lines
+        self.failure = (f"{self.path}: cannot write the run log ({self.os_error}); logging "
+                        f"stopped after {written} record{'' if written == 1 else 's'}, "
                         "the run goes on")
         self.dropped += unwritten_lines
         fd, self._fd = self._fd, None
@@ -231,11 +232,12 @@ class RunLog:
                 os.close(fd)
 
     def close(self) -> None:
-        if self._fd is not None:
-            self.flush()
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
+        try:
+            self.flush()  # a failure closes the file itself
+        finally:
+            if self._fd is not None:
+                os.close(self._fd)
+                self._fd = None
 
 
 _DOUBLES = {n: struct.Struct(f"<{n}d") for n in (2, 10)}  # no estimate; 8 + 2 values

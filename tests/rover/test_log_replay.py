@@ -241,7 +241,7 @@ def test_a_failed_write_stops_the_log_and_keeps_what_was_written(
         log.imu(0.01 * k, 0.5, k)
     log.flush()  # fails (after 25 bytes: a torn line)
     assert log.failure is not None and "No space left on device" in log.failure
-    assert str(path) in log.failure and "after 1 records" in log.failure
+    assert str(path) in log.failure and "after 1 record," in log.failure
     log.imu(0.05, 0.5, 5)  # accepted by nobody: counted, never written
     log.record("end", 1.0)
     log.close()
@@ -282,7 +282,7 @@ def test_the_runner_says_so_in_a_line_when_its_log_is_full_at_start() -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "rover_tui.rover.cli", "--sim", "--mission",
          str(MISSIONS / "straight-3m.yaml"), "--log", "/dev/full"],
-        cwd=ROOT, capture_output=True, text=True, timeout=60)
+        check=False, cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.strip() == ("rover-runner: error: /dev/full: cannot write the run log: "
                                    "No space left on device"), proc.stderr

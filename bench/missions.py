@@ -40,7 +40,8 @@ without the telemetry and range streams), and alone on a CPU (the bridge and the
 on the other), with that CPU idle between ticks or kept awake by a ``SCHED_IDLE`` busy loop
 (the difference: what waking an idle vCPU costs, the hypervisor's share), in alternating
 rounds (a VM's run-to-run noise is ~20 %: compare medians of alternating runs, never one
-pair); then the pages of memory the runner touches per tick (root only) and the extra CPU a
+pair); then the pages of memory the runner touches per tick (root only; in all and by
+mapping: Python objects, malloc heap, each library's code and data) and the extra CPU a
 page costs when it is touched cold, right after a sleep: a large part of why a tick after a
 100 ms sleep costs several times what the same work costs in the simulator's warm loop.
 """
@@ -212,15 +213,17 @@ def mission_text(seconds: float, turns: bool = False) -> str:
 class PageProbe:
     """Pages of memory a process touches in 0.1 s windows (about one control tick): clears
     the kernel's referenced bits (``/proc/PID/clear_refs``, needs root) and counts them again
-    (``Referenced`` in ``smaps_rollup``) a window later, from 2 s into the run, 20 times.
-    A cold page costs a TLB walk and cache misses after each sleep: on the dev VM ~0.3 us
-    each (``--variants``), so this count explains much of a tick's cost."""
+    (``Referenced`` in ``smaps``, per mapping) a window later, from 2 s into the run, 20
+    times. A cold page costs a TLB walk and cache misses after each sleep: on the dev VM
+    ~0.3 us each (``--variants``), so this count explains much of a tick's cost.
+    ``by_mapping``: the pages per window by what they are (``_mapping_name``)."""
 
     WINDOW_S = 0.1
 
     def __init__(self, pid: int) -> None:
         self.pid = pid
         self.counts: list[int] = []
+        self.by_mapping: dict[str, int] = {}  # summed over the windows
         self._cleared_s: float | None = None
         self.error = ""
 
@@ -233,15 +236,35 @@ class PageProbe:
                 self._cleared_s = t_s
             elif t_s >= self._cleared_s + self.WINDOW_S:
                 page_kb = os.sysconf("SC_PAGE_SIZE") // 1024
-                for line in Path(f"/proc/{self.pid}/smaps_rollup").read_text().splitlines():
+                total, name = 0, ""
+                for line in Path(f"/proc/{self.pid}/smaps").read_text().splitlines():
                     if line.startswith("Referenced:"):
-                        self.counts.append(int(line.split()[1]) // page_kb)
+                        n = int(line.split()[1]) // page_kb
+                        total += n
+                        self.by_mapping[name] = self.by_mapping.get(name, 0) + n
+                    elif line[:1] in "0123456789abcdef" and "-" in line.split(" ", 1)[0]:
+                        name = _mapping_name(line)
+                self.counts.append(total)
                 self._cleared_s = None
         except OSError as e:
             self.error = str(e)
 
     def median(self) -> float:
         return statistics.median(self.counts) if self.counts else math.nan
+
+    def breakdown(self) -> list[tuple[str, float]]:
+        """(mapping, pages per window), most first."""
+        n = max(1, len(self.counts))
+        return sorted(((k, v / n) for k, v in self.by_mapping.items()), key=lambda kv: -kv[1])
+
+
+def _mapping_name(header: str) -> str:
+    """A smaps mapping header as what it holds: "[anon]" (pymalloc's arenas: Python
+    objects), "[heap]" (malloc: code objects, large dicts and lists), "[stack]", or the
+    file's name with " code" for an executable mapping."""
+    parts = header.split()
+    name = os.path.basename(parts[5]) if len(parts) > 5 else "[anon]"
+    return f"{name} code" if "x" in parts[1] else name
 
 
 class CpuPinning:
@@ -400,7 +423,9 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                 "ranges_s": ranges_s, "ticks_s": ticks_s,
                 "startup_s": startup, "rss_mb": hwm, "completed": float(op.phase == "done"),
                 "runner_exit": float(runner.returncode),
-                **({"pages_per_tick": probe.median()} if probe is not None else {})}
+                **({"pages_per_tick": probe.median(),
+                    **{f"pages {k}": v for k, v in probe.breakdown()}}
+                   if probe is not None else {})}
 
 
 def in_process_cost(seconds: float) -> dict[str, float]:
@@ -478,7 +503,9 @@ def variants(seconds: float = 12.0, rounds: int = 3) -> int:
     probe = split_process_cost(seconds, pages=True)
     print(f"pages the runner touches per 0.1 s of a mission (~1 tick; needs root): "
           f"{probe['pages_per_tick']:.0f}; a cold page costs "
-          f"{cold_page_cost_us():.2f} us more than a warm one here")
+          f"{cold_page_cost_us():.2f} us more than a warm one here; by mapping:")
+    top = [(k[len("pages "):], v) for k, v in probe.items() if k.startswith("pages ")][:8]
+    print("  " + ", ".join(f"{name} {n:.0f}" for name, n in top))
     return 0
 
 

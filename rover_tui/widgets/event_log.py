@@ -4,13 +4,16 @@ Rows are appended incrementally (only rows not shown yet are written), so a 10 H
 costs nothing when nothing happened; if the history no longer continues what is shown (a
 replay seeked backwards, a new session), the log is rewritten. Each row shows the session
 time, who (``rover``/``you``/``link``), the level as a word and its code and text, and
-warnings and errors are coloured. The newest event stays in view: whole when it fits, else
-its first rows (its time, code and first words), never only the tail of its last wrapped
-row (a small terminal leaves the log one or two rows).
+warnings and errors are coloured. A long event wraps under its level, not under its time
+(a hanging indent), so the time column stays clean and a continuation row is never read
+as an event of its own, even when it is the top row in view. The newest event stays in
+view: whole when it fits, else its first rows (its time, code and first words), never
+only the tail of its last wrapped row (a small terminal leaves the log one or two rows).
 """
 
 from __future__ import annotations
 
+from rich.table import Table
 from rich.text import Text
 from textual.events import Resize
 from textual.widgets import RichLog
@@ -25,15 +28,33 @@ _LEVEL_STYLE = {LogLevel.WARNING: "yellow", LogLevel.ERROR: "bold red",
                 LogLevel.CRITICAL: "bold white on red"}
 
 
-def event_line(row: EventRow) -> Text:
+def _cells(row: EventRow) -> tuple[Text, Text]:
+    """(time and who, the rest): the two columns of an event."""
     m, s = divmod(row.t_s, 60.0)
-    text = Text(f"{int(m):02d}:{s:04.1f} ", style="dim")
-    text.append(f"{_WHO[row.source]:5} ")
+    when = Text(f"{int(m):02d}:{s:04.1f} ", style="dim")
+    when.append(f"{_WHO[row.source]:5} ")
     level = row.level.name
-    text.append(f"{level:<8} ", style=_LEVEL_STYLE.get(row.level, ""))
-    text.append(f"{row.code} ", style="bold")
-    text.append(row.text, style=_LEVEL_STYLE.get(row.level, ""))
-    return text
+    rest = Text(f"{level:<8} ", style=_LEVEL_STYLE.get(row.level, ""))
+    rest.append(f"{row.code} ", style="bold")
+    rest.append(row.text, style=_LEVEL_STYLE.get(row.level, ""))
+    return when, rest
+
+
+def event_line(row: EventRow) -> Text:
+    """The event as one line of text (what ``EventLog`` shows, before wrapping)."""
+    when, rest = _cells(row)
+    return Text.assemble(when, rest)
+
+
+def _event_grid(row: EventRow) -> tuple[Table, int]:
+    """The event as ``EventLog`` writes it: its time and who in a column of their own, the
+    rest wrapped beside them; and its width on one line."""
+    when, rest = _cells(row)
+    grid = Table.grid()
+    grid.add_column(width=when.cell_len, no_wrap=True)
+    grid.add_column()
+    grid.add_row(when, rest)
+    return grid, when.cell_len + rest.cell_len
 
 
 class EventLog(RichLog):
@@ -78,7 +99,7 @@ class EventLog(RichLog):
             else:
                 self.clear()
         for row in rows[start:]:
-            self.write(event_line(row), scroll_end=False)
+            self.write(_event_grid(row)[0], scroll_end=False)
         self._last = rows[-1]
         self._first = rows[0]
         self._newest_rows = None  # measured once laid out, at the width it was written at
@@ -87,9 +108,10 @@ class EventLog(RichLog):
     def _rows_of(self, row: EventRow) -> int:
         """The rows ``write`` wrapped ``row`` into at the present width (its own rule:
         the text's width, at most the content's, at least ``min_width``)."""
-        text = event_line(row)
-        width = max(min(text.cell_len, self.scrollable_content_region.width), self.min_width)
-        return len(text.wrap(self.app.console, width))
+        grid, cells = _event_grid(row)
+        width = max(min(cells, self.scrollable_content_region.width), self.min_width)
+        console = self.app.console
+        return len(console.render_lines(grid, console.options.update_width(width), pad=False))
 
     def _follow(self) -> None:
         """Scroll to the end, or to the newest event's first row when it is taller than

@@ -156,3 +156,31 @@ async def test_a_one_row_event_log_shows_the_start_of_the_newest_event() -> None
         height = log.scrollable_content_region.height
         assert log.scroll_y == log.max_scroll_y and len(log.lines) > height > 2
         assert "LINK.LOST" in "".join(log.render_line(y).text for y in range(height))
+
+
+async def test_a_long_event_wraps_under_its_text_not_under_its_time() -> None:
+    """A hanging indent: the continuation rows leave the time and source column blank, so a
+    row that is the top one in view is never read as an event of its own; the log's own
+    count of an event's rows (which keeps the newest event's start in view) matches."""
+    from textual.app import App, ComposeResult
+
+    from rover_tui.host.view import EventRow, EventSource
+    from rover_tui.link.hostlink import LogLevel
+
+    class OneLog(App[None]):
+        def compose(self) -> ComposeResult:
+            yield EventLog()
+
+    long = EventRow(83.25, EventSource.ROVER, LogLevel.WARNING, "NAV.SLOW",
+                    "the rover is slower than planned: " + "word " * 30)
+    app = OneLog()
+    async with app.run_test(size=(60, 12)) as pilot:
+        log = app.query_one(EventLog)
+        log.show((EventRow(1.0, EventSource.LINK, LogLevel.INFO, "LINK.OK", "heard"), long))
+        await pilot.pause()
+        await pilot.pause()
+        rows = [strip.text.rstrip() for strip in log.lines]
+        assert rows[0] == "00:01.0 link  INFO     LINK.OK heard"
+        assert rows[1].startswith("01:23.2 rover WARNING  NAV.SLOW the rover is slower")
+        assert len(rows) >= 4 and all(re.match(r" {14}\S", r) for r in rows[2:]), rows
+        assert log._rows_of(long) == len(rows) - 1

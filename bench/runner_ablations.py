@@ -31,6 +31,7 @@ import math
 import os
 import statistics
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -63,39 +64,44 @@ def _imu_last() -> None:
     core.RoverCore.receive = receive  # type: ignore[method-assign]
 
 
+def _on_odd_calls(cls: type, name: str, instead: Callable[..., bool]) -> None:
+    """``cls.name`` patched: at its 1st, 3rd, 5th... call ``instead(self, *args)`` runs
+    first, and the method only when that returns False."""
+    original = getattr(cls, name)
+    calls = [0]
+
+    def patched(self: Any, *args: Any) -> Any:
+        calls[0] += 1
+        if calls[0] % 2 and instead(self, *args):
+            return None
+        return original(self, *args)
+
+    setattr(cls, name, patched)
+
+
 def _ranges_half() -> None:
     from rover_tui.rover import rcm_session
 
-    original = rcm_session.RcmSession.tick
-    calls = [0]
+    _on_odd_calls(rcm_session.RcmSession, "tick", lambda self, now_s: True)  # no request
 
-    def tick(self: Any, now_s: float) -> None:
-        calls[0] += 1
-        if calls[0] % 2 == 0:
-            original(self, now_s)
 
-    rcm_session.RcmSession.tick = tick  # type: ignore[method-assign]
+def _light_tick(loop: Any, now: float) -> bool:
+    """While cruising: read the IMU and feed the motors, nothing else (True: done)."""
+    if loop.core.next_tick_s() != math.inf:
+        return False
+    loop._read("imu")
+    now = loop.clock()
+    loop._apply_wheels(now)
+    if loop.motors.check_watchdog(now) and not loop._tripped:
+        loop._tripped = True
+        loop.core.motor_watchdog_tripped(now)
+    return True
 
 
 def _light_ticks() -> None:
     from rover_tui.rover import realtime
 
-    original = realtime.RealtimeLoop._tick
-    calls = [0]
-
-    def tick(self: Any, now: float) -> None:
-        calls[0] += 1
-        if calls[0] % 2 and self.core.next_tick_s() == math.inf:  # cruising
-            self._read("imu")
-            now = self.clock()
-            self._apply_wheels(now)
-            if self.motors.check_watchdog(now) and not self._tripped:
-                self._tripped = True
-                self.core.motor_watchdog_tripped(now)
-            return
-        original(self, now)
-
-    realtime.RealtimeLoop._tick = tick  # type: ignore[method-assign]
+    _on_odd_calls(realtime.RealtimeLoop, "_tick", _light_tick)
 
 
 def _control_5() -> None:

@@ -35,9 +35,10 @@ ranging:
   #   reply - a request as soon as each RANGE_INFO is in: the radio's full rate (~66/s at
   #           PII 5, 115200 baud: ~15 ms per exchange), one more wake-up per range.
   # Measured on the dev VM (2 vCPU, CPython 3.11; bench/missions.py Part 2, devices on ptys,
-  # control_hz 10, PII 5, IMU 100 Hz, log on; 2026-12-15 17:19 / 17:29): tick 1.28 / 1.18 %
-  # of a core (10.4 ranges/s on a straight leg), reply 2.83 / 2.31 % (63 ranges/s). With tick, Part 1 (20 seeds x 5 missions):
-  # stop error median / p95 0.69 / 1.59 cm, turns p95 1.10 deg. The wake-up count and the
+  # control_hz 10, PII 5, IMU 100 Hz, log on; 2026-12-15 17:29 / 19:00): tick 1.18 / 1.19 %
+  # of a core (10.4 ranges/s on a straight leg), reply 2.31 / 2.84 % (63 ranges/s). With
+  # tick, Part 1 (20 seeds x 5 missions): stop error median / p95 0.69 / 1.59 cm, turns p95
+  # 1.10 deg. The wake-up count and the
   # code run per wake decide the figure (bench/missions.py --variants).
   schedule: tick
 

@@ -338,8 +338,7 @@ class ImuSession:
             self.stats.bad_yaw += 1
             self._unused(UnusedImuSample(t, math.radians(euler_deg[2]), pc, status_word, "yaw"))
             return None
-        yaw = math.radians(euler_deg[2])
-        yaw = math.atan2(math.sin(yaw), math.cos(yaw))
+        yaw = _wrapped(math.radians(euler_deg[2]))
         self._last_read_s = t_read
         self.stats.samples += 1
         self.last_sample_t_s = t
@@ -364,6 +363,6 @@ class ImuSession:
 
 
 def _wrapped(yaw_rad: float) -> float:
-    """``yaw_rad`` in (-pi, pi] as a used sample's (NaN or infinite: as it is)."""
+    """``yaw_rad`` in (-pi, pi] (NaN or infinite: as it is)."""
     return math.atan2(math.sin(yaw_rad), math.cos(yaw_rad)) if math.isfinite(yaw_rad) \
         else yaw_rad

@@ -55,11 +55,7 @@ class SiteLocator:
         sh = np.empty(len(rows))
         clamped = False
         for k, (row, aid) in enumerate(zip(rows, ids, strict=True)):
-            r = float(ranges_by_anchor_id[aid])
-            if not (math.isfinite(r) and r >= 0.0):
-                raise GeometryError(
-                    f"range to anchor {aid} = {r} is not a finite, non-negative distance"
-                )
+            r = _range_of(ranges_by_anchor_id, aid)
             s = (
                 DEFAULT_SIGMA_M
                 if sigmas_by_anchor_id is None
@@ -91,14 +87,8 @@ class SiteLocator:
         """The (x, y) of ``locate(ranges, method="lls")``, the same bits, without its
         statistics: a tenth of the cost, for the runner's telemetry fix at a few Hz."""
         rows, ids = self._rows(ranges_by_anchor_id)
-        h: list[float] = []
-        for row, aid in zip(rows, ids, strict=True):
-            r = float(ranges_by_anchor_id[aid])
-            if not (math.isfinite(r) and r >= 0.0):
-                raise GeometryError(
-                    f"range to anchor {aid} = {r} is not a finite, non-negative distance"
-                )
-            h.append(horizontal_range_m(r, self._dz_m[row]))
+        h = [horizontal_range_m(_range_of(ranges_by_anchor_id, aid), self._dz_m[row])
+             for row, aid in zip(rows, ids, strict=True)]
         x, y = self._locator(rows).lls_point(h)
         return x, y
 
@@ -119,6 +109,14 @@ class SiteLocator:
         if loc is None:
             loc = self._locators[key] = Locator(self._xy[rows], alpha=self.alpha)
         return loc
+
+
+def _range_of(ranges_by_anchor_id: Mapping[int, float], aid: int) -> float:
+    """The range to ``aid`` as a float; GeometryError unless finite and >= 0."""
+    r = float(ranges_by_anchor_id[aid])
+    if not (math.isfinite(r) and r >= 0.0):
+        raise GeometryError(f"range to anchor {aid} = {r} is not a finite, non-negative distance")
+    return r
 
 
 def locate_on_site(

@@ -57,7 +57,8 @@ executor: {}               # nav.executor.ExecutorParams overrides
 
 safety:
   watchdog_s: 0.2          # no motor update for this long: motors off (thread); two
-                           # ticks of the 10 Hz loop. Not a whole-process stall or death:
+                           # ticks of the 10 Hz loop (at least 1.5 ticks, or the config is
+                           # refused). Not a whole-process stall or death:
                            # deploy/README.md 5 (ExecStopPost --motors-off)
   on_link_lost: continue   # continue | pause (PAUSE a running mission when the link drops)
 

@@ -352,6 +352,7 @@ def parse_config(text: str, filename: str = "<string>") -> RoverConfig:
             kw[key] = _check_overrides(w, cls, items, key)
     kw["safety"] = SafetyConfig(**section(r, m, "safety", {
         "watchdog_s": ("num", (0.02, 5.0)), "on_link_lost": ("choice", LINK_LOST_ACTIONS)}))
+    _check_watchdog(w, kw)
     if "motors" in m:
         kw["motors"] = _motors(r, m["motors"][1])
     kw["log"] = LogConfig(**section(r, m, "log", {
@@ -359,6 +360,27 @@ def parse_config(text: str, filename: str = "<string>") -> RoverConfig:
     if w.issues:
         raise ConfigError(w.issues)
     return RoverConfig(**kw, lines=tuple(w.lines.items()))
+
+
+WATCHDOG_MIN_TICKS = 1.5
+"""The motor watchdog must outlast this many control periods: the loop feeds it once a
+tick, so a shorter one cuts the motors between every two ticks on the rover (and never in
+simulation, where the check runs right after the feed), and half a period is the least
+margin for a late tick."""
+
+
+def _check_watchdog(w: Walker, kw: dict[str, Any]) -> None:
+    """``safety.watchdog_s`` against ``control_hz`` (either may be the default)."""
+    hz = kw.get("control_hz", DEFAULT_CONTROL_HZ)
+    watchdog_s = kw["safety"].watchdog_s
+    least = WATCHDOG_MIN_TICKS / hz
+    if watchdog_s < least:
+        line = w.lines.get("safety.watchdog_s") or w.lines.get("control_hz")
+        w.issues.append(Issue(
+            f"{watchdog_s:g} s would cut the motors between control ticks (control_hz "
+            f"{hz:g}: a tick every {1.0 / hz:g} s); it must be at least "
+            f"{WATCHDOG_MIN_TICKS:g} ticks ({least:g} s)",
+            file=w.filename, line=line, field="safety.watchdog_s"))
 
 
 def _motors(r: Reader, node: yaml.Node) -> MotorsConfig:

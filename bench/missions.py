@@ -26,7 +26,9 @@ turns, where the executor asks for 50 Hz ticks), the straight mission with
 ``ranging.schedule: reply`` (a request on every reply, the radio's rate, one more wake-up
 per range; the default ``tick`` sends one per control tick), and with the simulator in the
 runner's process (``--sim --speed realtime``). Also the runner's start-up time (spawn to
-first heartbeat on the link) and peak RSS (VmHWM).
+first heartbeat on the link) and peak RSS (VmHWM), and what a wake-up costs on this machine
+at this hour (an empty 50 Hz ``select`` loop's CPU): with Part 1's simulation speed (warm
+Python), the yardstick for comparing runs made at different hours of a VM that drifts.
 
 Bars (PASS/FAIL, exit status 1 if any fails): median stop error <= 1.0 cm, p95 <= 2.5 cm,
 cross-track RMSE <= 2 cm, turn error <= 1.5 deg, simulation >= 200x real time, runner CPU
@@ -535,6 +537,7 @@ def main() -> int:
     square = split_process_cost(seconds, turns=True)
     reply = split_process_cost(seconds, extra_config="ranging: {schedule: reply}\n")
     inproc = in_process_cost(seconds)
+    floor = idle_loop_cpu_pct(5.0 if args.quick else 10.0)
     print(f"  runner alone (hardware mode, devices on ptys in another process): "
           f"{split['cpu_pct']:.2f} % of one core over {split['wall_s']:.1f} s; "
           f"start-up (spawn to first heartbeat) {split['startup_s']:.2f} s; "
@@ -550,6 +553,8 @@ def main() -> int:
           f"{reply['cpu_pct']:.2f} % of one core, {reply['ranges_s']:.1f} ranges/s")
     print(f"  runner + simulator in one process (--sim --speed realtime): "
           f"{inproc['cpu_pct']:.2f} % of one core over {inproc['wall_s']:.1f} s")
+    print(f"  this hour's floor: an empty 50 Hz select loop costs {floor:.2f} % of one core "
+          "(a wake-up's price on this machine now; Part 1's sim/cpu is its warm speed)")
     print(f"  {machine()}")
     bars = [
         ("median stop error <= 1.0 cm", agg["stop_med"] <= 1.0, f"{agg['stop_med']:.2f} cm"),
@@ -567,7 +572,8 @@ def main() -> int:
     for f in failures:
         print(f"  failed run: {f}")
     print(json.dumps({"part1": agg, "split": split, "split_runs": straight,
-                      "split_square": square, "split_reply": reply, "in_process": inproc}))
+                      "split_square": square, "split_reply": reply, "in_process": inproc,
+                      "empty_select_50hz_pct": floor}))
     return 0 if all(ok for _, ok, _ in bars) else 1
 
 

@@ -363,24 +363,30 @@ def parse_config(text: str, filename: str = "<string>") -> RoverConfig:
 
 
 WATCHDOG_MIN_TICKS = 1.5
-"""The motor watchdog must outlast this many control periods: the loop feeds it once a
-tick, so a shorter one cuts the motors between every two ticks on the rover (and never in
-simulation, where the check runs right after the feed), and half a period is the least
-margin for a late tick."""
+"""The motor watchdog must outlast this many control periods. The loop feeds it once a
+tick: a watchdog no longer than a period cuts the motors between every two ticks, and one
+only a little longer cuts them whenever a tick is a few milliseconds late (a slow tick on
+the BeagleBone, a burst of log writes); half a period is the least margin for that."""
 
 
 def _check_watchdog(w: Walker, kw: dict[str, Any]) -> None:
     """``safety.watchdog_s`` against ``control_hz`` (either may be the default)."""
     hz = kw.get("control_hz", DEFAULT_CONTROL_HZ)
     watchdog_s = kw["safety"].watchdog_s
+    period_s = 1.0 / hz
     least = WATCHDOG_MIN_TICKS / hz
-    if watchdog_s < least:
-        line = w.lines.get("safety.watchdog_s") or w.lines.get("control_hz")
-        w.issues.append(Issue(
-            f"{watchdog_s:g} s would cut the motors between control ticks (control_hz "
-            f"{hz:g}: a tick every {1.0 / hz:g} s); it must be at least "
-            f"{WATCHDOG_MIN_TICKS:g} ticks ({least:g} s)",
-            file=w.filename, line=line, field="safety.watchdog_s"))
+    if watchdog_s >= least - 1e-9:  # 0.15 s at 10 Hz is enough, whatever the rounding
+        return
+    if watchdog_s <= period_s:
+        effect = "would cut the motors between every two control ticks"
+    else:
+        effect = (f"leaves a tick {(watchdog_s - period_s) * 1000:.0f} ms to be late "
+                  "before the motors are cut")
+    line = w.lines.get("safety.watchdog_s") or w.lines.get("control_hz")
+    w.issues.append(Issue(
+        f"{watchdog_s:g} s {effect} (control_hz {hz:g}: a tick every {period_s:g} s); it "
+        f"must be at least {WATCHDOG_MIN_TICKS:g} ticks ({least:g} s)",
+        file=w.filename, line=line, field="safety.watchdog_s"))
 
 
 def _motors(r: Reader, node: yaml.Node) -> MotorsConfig:

@@ -156,14 +156,16 @@ def test_an_unsupported_yaml_tag_is_an_issue_not_a_traceback() -> None:
 
 
 def test_a_watchdog_shorter_than_a_control_tick_and_a_half_is_an_issue() -> None:
-    # The loop feeds the watchdog once a tick: 0.12 s at 10 Hz would cut the motors between
-    # every two ticks on the rover (the simulation, checking right after each feed, would
-    # never show it).
+    # The loop feeds the watchdog once a tick: 0.12 s at 10 Hz cuts the motors whenever a
+    # tick is 20 ms late; 0.08 s cuts them between every two ticks.
     with pytest.raises(ConfigError) as e:
         parse_config("control_hz: 10\nsafety:\n  watchdog_s: 0.12\n", "short.yaml")
     (issue,) = e.value.issues
     assert (issue.file, issue.line, issue.field) == ("short.yaml", 3, "safety.watchdog_s")
+    assert "leaves a tick 20 ms to be late" in issue.message
     assert "at least 1.5 ticks (0.15 s)" in issue.message and "control_hz 10" in issue.message
+    with pytest.raises(ConfigError, match="between every two control ticks"):
+        parse_config("safety: {watchdog_s: 0.08}\n")
     # The faster loop makes the same watchdog fine; the default one suits every rate allowed.
     assert parse_config("control_hz: 20\nsafety: {watchdog_s: 0.12}\n").safety.watchdog_s == 0.12
     assert parse_config("safety: {watchdog_s: 0.15}\n").control_hz == 10.0

@@ -296,9 +296,10 @@ class RoverCore:
         stream = sched.next_due_s(self.config.control_hz)
         if stream < t:
             # Not before one period of the faster stream after the last tick: a frame
-            # held back by the byte budget must not turn the loop into a busy one.
+            # held back by the byte budget must not turn the loop into a busy one. Nor
+            # after the executor's time: a stream adds ticks, it never delays a stop's.
             fastest = max(sched.telemetry_hz, sched.ranges_hz)
-            t = max(stream, self._last_tick_s + 1.0 / fastest)
+            t = min(t, max(stream, self._last_tick_s + 1.0 / fastest))
         return t
 
     def next_deadline_s(self) -> float | None:

@@ -5,6 +5,7 @@ rate adds ticks, it must never put the executor's off."""
 from __future__ import annotations
 
 import dataclasses
+from itertools import pairwise
 
 import pytest
 
@@ -21,9 +22,9 @@ def test_every_tick_the_executor_asks_for_comes_on_time(telemetry_hz: float) -> 
     def on_tick(run: SimRun, t: float) -> None:
         asked.append((t, run.core.nav.executor.next_update_s()))
 
-    run, summary = run_mission("square-1m", 1, rover=rover, on_tick=on_tick)
+    _run, summary = run_mission("square-1m", 1, rover=rover, on_tick=on_tick)
     assert summary["status"] == "completed"
-    late = [(t, wanted, t_next) for (t, wanted), (t_next, _) in zip(asked, asked[1:])
+    late = [(t, wanted, t_next) for (t, wanted), (t_next, _) in pairwise(asked)
             if t_next > wanted + 1e-9]
     fine = sum(1 for t, wanted in asked if wanted - t < 0.05)
     assert fine > 100  # the square's stops and turns asked for many

@@ -3,6 +3,8 @@
     .venv/bin/python bench/missions.py            # 20 seeds, ~30 s realtime runs
     .venv/bin/python bench/missions.py --quick    # 3 seeds, ~10 s realtime runs
     .venv/bin/python bench/missions.py --variants # where the runner's CPU goes (~6 min)
+    .venv/bin/python bench/missions.py --lean     # both parts at 5 Hz control and
+                                                  # telemetry, a 0.4 s motor watchdog
 
 Part 1 (accuracy and speed): each mission in missions/ with the default sim config
 (``SimConfig(seed=k)``) through the whole runner (``rover.simrun``: RoverCore, SimLoop, the
@@ -78,7 +80,7 @@ from rover_tui.link.hostlink_session import (
 from rover_tui.nav.mission import encode_plan, load_mission, parse_mission
 from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.nav.types import OperatorCommand, RunState
-from rover_tui.rover.config import RoverConfig
+from rover_tui.rover.config import RoverConfig, parse_config
 from rover_tui.rover.hostports import PtyHostPort
 from rover_tui.rover.runlog import read_log
 from rover_tui.rover.simrun import build, summary
@@ -110,7 +112,14 @@ def pct(values: list[float], q: float) -> float:
 
 
 # -- part 1 ---------------------------------------------------------------------------------
-def run_seeds(seeds: int) -> tuple[dict[str, dict[str, list[float]]], list[str]]:
+LEAN_CONFIG = "control_hz: 5\nsafety: {watchdog_s: 0.4}\n"
+LEAN_LINK = ", telemetry_hz: 5"
+"""``--lean``: the lightest loop the config allows with a watchdog to match (docs/runner-cpu.md):
+control and telemetry at 5 Hz, the motor watchdog at 0.4 s (the issue asks 0.2 s)."""
+
+
+def run_seeds(seeds: int, rover: RoverConfig | None = None
+              ) -> tuple[dict[str, dict[str, list[float]]], list[str]]:
     rows: dict[str, dict[str, list[float]]] = {}
     failures: list[str] = []
     for path in sorted((ROOT / "missions").glob("*.yaml")):
@@ -118,7 +127,7 @@ def run_seeds(seeds: int) -> tuple[dict[str, dict[str, list[float]]], list[str]]
         acc: dict[str, list[float]] = {k: [] for k in
                                        ("stop", "xt", "turn", "sim", "wall", "cpu")}
         for seed in range(seeds):
-            run = build(DEFAULT_SITE, SimConfig(seed=seed), RoverConfig(), mission=m)
+            run = build(DEFAULT_SITE, SimConfig(seed=seed), rover or RoverConfig(), mission=m)
             w0, c0 = time.perf_counter(), time.process_time()
             run.loop.run(run.limit_s)
             s = summary(run, wall_s=time.perf_counter() - w0, cpu_s=time.process_time() - c0)
@@ -430,9 +439,9 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                    if probe is not None else {})}
 
 
-def in_process_cost(seconds: float) -> dict[str, float]:
+def in_process_cost(seconds: float, rover: RoverConfig | None = None) -> dict[str, float]:
     m = parse_mission(mission_text(seconds))
-    run = build(DEFAULT_SITE, SimConfig(seed=1), RoverConfig(), mission=m, speed=1.0)
+    run = build(DEFAULT_SITE, SimConfig(seed=1), rover or RoverConfig(), mission=m, speed=1.0)
     w0, c0 = time.monotonic(), time.process_time()
     run.loop.run(run.limit_s)
     w, c = time.monotonic() - w0, time.process_time() - c0
@@ -517,26 +526,34 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, help="seeds per mission (default 20, quick 3)")
     ap.add_argument("--variants", action="store_true",
                     help="only where the runner's CPU goes: idle loop, control/IMU rates")
+    ap.add_argument("--lean", action="store_true",
+                    help="both parts with control and telemetry at 5 Hz and a 0.4 s motor "
+                         "watchdog (an option: the issue's watchdog is 0.2 s)")
     args = ap.parse_args()
     if args.variants:
         return variants()
     seeds = args.seeds or (3 if args.quick else 20)
     seconds = 10.0 if args.quick else 30.0
+    extra, link = (LEAN_CONFIG, LEAN_LINK) if args.lean else ("", "")
+    rover = parse_config(extra + f"link: {{{link.lstrip(', ')}}}\n") if args.lean else None
     print(machine())
+    if args.lean:
+        print("--lean: " + (extra + "link: {" + link.lstrip(", ") + "}").replace("\n", "; "))
     print(f"\nPart 1: {seeds} seeds per mission, default sim config, --speed max")
-    rows, failures = run_seeds(seeds)
+    rows, failures = run_seeds(seeds, rover)
     print()
     agg = table(rows)
     print(f"\nPart 2: runner cost in --speed realtime, PII 5, IMU 100 Hz, ~{seconds:.0f} s "
           "mission")
     # The bar's figure: the median of three runs. This VM's figure moves ~15 % from one
     # run to the next and more over an hour; one run is not a measurement.
-    straight = sorted((split_process_cost(seconds) for _ in range(1 if args.quick else 3)),
-                      key=lambda r: r["cpu_pct"])
+    straight = sorted((split_process_cost(seconds, extra_config=extra, link_extra=link)
+                       for _ in range(1 if args.quick else 3)), key=lambda r: r["cpu_pct"])
     split = straight[len(straight) // 2]
-    square = split_process_cost(seconds, turns=True)
-    reply = split_process_cost(seconds, extra_config="ranging: {schedule: reply}\n")
-    inproc = in_process_cost(seconds)
+    square = split_process_cost(seconds, turns=True, extra_config=extra, link_extra=link)
+    reply = split_process_cost(seconds, extra_config=extra + "ranging: {schedule: reply}\n",
+                               link_extra=link)
+    inproc = in_process_cost(seconds, rover)
     floor = idle_loop_cpu_pct(5.0 if args.quick else 10.0)
     print(f"  runner alone (hardware mode, devices on ptys in another process): "
           f"{split['cpu_pct']:.2f} % of one core over {split['wall_s']:.1f} s; "

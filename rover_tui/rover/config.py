@@ -182,7 +182,11 @@ DEFAULT_CONTROL_HZ = 10.0
 executor asks for 50 Hz ticks itself (``ExecutorParams.fine_period_s``), so stops and turns
 are decided as at 50 Hz while the loop wakes 10 times a second when it only cruises: the
 runner's CPU follows its wake-ups. The price: with ``ranging.schedule: tick`` that is also
-10 ranges/s while cruising (README, Benchmarks: the figures at 10 and 50 Hz)."""
+10 ranges/s while cruising (README, Benchmarks: the figures at 10 and 50 Hz). The config
+takes 5 to 200 Hz; under 7.5 Hz the default 0.2 s watchdog is too short for the loop
+(``WATCHDOG_MIN_TICKS``), and a stream faster than the loop (10 Hz telemetry) ticks it at
+the stream's rate anyway: the lightest set is ``control_hz: 5``, ``link.telemetry_hz: 5``,
+``safety.watchdog_s: 0.4`` (``bench/missions.py --lean``; docs/runner-cpu.md)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -313,7 +317,7 @@ def parse_config(text: str, filename: str = "<string>") -> RoverConfig:
     if "site" in m:
         kw["site_file"] = r.path(m["site"][1], "site")
     if "control_hz" in m:
-        hz = w.number(m["control_hz"][1], "control_hz", 10.0, 200.0)
+        hz = w.number(m["control_hz"][1], "control_hz", 5.0, 200.0)
         if hz is not None:
             kw["control_hz"] = hz
     if "devices" in m:

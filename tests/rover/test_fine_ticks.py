@@ -9,7 +9,8 @@ from itertools import pairwise
 
 import pytest
 
-from rover_tui.rover.config import LinkConfig, RoverConfig
+from rover_tui.errors import ConfigError
+from rover_tui.rover.config import LinkConfig, RoverConfig, parse_config
 from rover_tui.rover.simrun import SimRun
 from tests.rover.helpers import run_mission
 
@@ -29,3 +30,30 @@ def test_every_tick_the_executor_asks_for_comes_on_time(telemetry_hz: float) -> 
     fine = sum(1 for t, wanted in asked if wanted - t < 0.05)
     assert fine > 100  # the square's stops and turns asked for many
     assert late == [], f"{len(late)} of {fine} wanted ticks late, first {late[:3]}"
+
+
+LEAN = "control_hz: 5\nlink: {telemetry_hz: 5}\nsafety: {watchdog_s: 0.4}\n"
+"""The lightest loop the config allows with its watchdog (docs/runner-cpu.md): the
+executor's 20 ms ticks still decide stops and turns, so the missions complete within the
+bounds the 10 Hz loop is tested to (a little less precisely: half the ranges)."""
+
+
+@pytest.mark.parametrize("name", ["square-1m", "zigzag", "goto-and-wait"])
+def test_a_5_hz_loop_completes_the_missions(name: str) -> None:
+    rover = parse_config(LEAN)
+    run, s = run_mission(name, 1, rover=rover)
+    assert s["status"] == "completed", s
+    # test_e2e_missions' bounds for the shipped 10 Hz loop (this seed's 5 Hz square: stops
+    # up to 2.1 cm, a turn 1.9 deg off, against 1.5 cm and 0.9 deg at 10 Hz).
+    assert max(s["stop_errors_cm"]) < 3.0 and max(map(abs, s["heading_errors_deg"])) < 3.0, s
+    assert s["cross_track_rmse_cm"] < 2.0, s
+    assert run.loop.watchdog_trips == 0
+    cruising = run.loop.ticks / s["sim_time_s"]
+    assert cruising < 10.0  # the loop did slow down (fine ticks included)
+
+
+def test_a_5_hz_loop_needs_a_longer_watchdog() -> None:
+    with pytest.raises(ConfigError, match="between every two control ticks"):
+        parse_config("control_hz: 5\n")  # the default 0.2 s: one period
+    with pytest.raises(ConfigError, match=r"at least 1\.5 ticks \(0\.3 s\)"):
+        parse_config("control_hz: 5\nsafety: {watchdog_s: 0.25}\n")

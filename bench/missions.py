@@ -112,10 +112,12 @@ def pct(values: list[float], q: float) -> float:
 
 
 # -- part 1 ---------------------------------------------------------------------------------
-LEAN_CONFIG = "control_hz: 5\nsafety: {watchdog_s: 0.4}\n"
+LEAN_CONFIG = "control_hz: 5\nsafety: {watchdog_s: 0.4}\nexecutor: {fine_horizon_s: 0.6}\n"
 LEAN_LINK = ", telemetry_hz: 5"
 """``--lean``: the lightest loop the config allows with a watchdog to match (docs/runner-cpu.md):
-control and telemetry at 5 Hz, the motor watchdog at 0.4 s (the issue asks 0.2 s)."""
+control and telemetry at 5 Hz, the motor watchdog at 0.4 s (the issue asks 0.2 s), and the
+executor's 50 Hz ticks from 0.6 s before a stop (0.25 s by default): with half the ranges
+while cruising the estimate needs the fine ticks' ranges longer."""
 
 
 def run_seeds(seeds: int, rover: RoverConfig | None = None
@@ -527,8 +529,9 @@ def main() -> int:
     ap.add_argument("--variants", action="store_true",
                     help="only where the runner's CPU goes: idle loop, control/IMU rates")
     ap.add_argument("--lean", action="store_true",
-                    help="both parts with control and telemetry at 5 Hz and a 0.4 s motor "
-                         "watchdog (an option: the issue's watchdog is 0.2 s)")
+                    help="both parts with control and telemetry at 5 Hz, a 0.4 s motor "
+                         "watchdog and fine ticks from 0.6 s before a stop (an option: the "
+                         "issue's watchdog is 0.2 s)")
     args = ap.parse_args()
     if args.variants:
         return variants()

@@ -6,8 +6,9 @@ site: /etc/rover-runner/site.yaml    # anchors (mm), the rover's radio id, the b
 control_hz: 10                       # executor / motor update rate while cruising; near a
                                      # stop, a turn's end or a nudge the executor asks for
                                      # 50 Hz itself (executor: {fine_period_s: 0.02}).
-                                     # 5 to 200; the lightest: 5 with link.telemetry_hz 5
-                                     # and safety.watchdog_s 0.4 (docs/runner-cpu.md)
+                                     # 5 to 200; the lightest: 5 with link.telemetry_hz 5,
+                                     # safety.watchdog_s 0.4 and executor.fine_horizon_s
+                                     # 0.6 (docs/runner-cpu.md)
 
 devices:
   # UART1 (P9.24 TX, P9.26 RX): the P410 RCM, 115200 8N1 (thesis 5.1.2).

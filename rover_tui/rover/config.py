@@ -186,7 +186,8 @@ runner's CPU follows its wake-ups. The price: with ``ranging.schedule: tick`` th
 takes 5 to 200 Hz; under 7.5 Hz the default 0.2 s watchdog is too short for the loop
 (``WATCHDOG_MIN_TICKS``), and a stream faster than the loop (10 Hz telemetry) ticks it at
 the stream's rate anyway: the lightest set is ``control_hz: 5``, ``link.telemetry_hz: 5``,
-``safety.watchdog_s: 0.4`` (``bench/missions.py --lean``; docs/runner-cpu.md)."""
+``safety.watchdog_s: 0.4`` and ``executor.fine_horizon_s: 0.6`` (``bench/missions.py
+--lean``; docs/runner-cpu.md)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -32,7 +32,8 @@ def test_every_tick_the_executor_asks_for_comes_on_time(telemetry_hz: float) -> 
     assert late == [], f"{len(late)} of {fine} wanted ticks late, first {late[:3]}"
 
 
-LEAN = "control_hz: 5\nlink: {telemetry_hz: 5}\nsafety: {watchdog_s: 0.4}\n"
+LEAN = ("control_hz: 5\nlink: {telemetry_hz: 5}\nsafety: {watchdog_s: 0.4}\n"
+        "executor: {fine_horizon_s: 0.6}\n")
 """The lightest loop the config allows with its watchdog (docs/runner-cpu.md): the
 executor's 20 ms ticks still decide stops and turns, so the missions complete within the
 bounds the 10 Hz loop is tested to (a little less precisely: half the ranges)."""

@@ -1,18 +1,23 @@
 """The loop ticks when the executor asks (its 20 ms ticks near a stop, a turn's end or a
 nudge), whatever else asks for ticks too: a telemetry stream set faster than the control
-rate adds ticks, it must never put the executor's off."""
+rate adds ticks, it must never put the executor's off. So the slowest loop the config
+allows (5 Hz, docs/runner-cpu.md) still completes the missions, rides out the simulator's
+nuisances and stops on a lost device within its own control cycle."""
 
 from __future__ import annotations
 
 import dataclasses
+import statistics
 from itertools import pairwise
 
 import pytest
 
 from rover_tui.errors import ConfigError
+from rover_tui.nav.site import DEFAULT_SITE
 from rover_tui.rover.config import LinkConfig, RoverConfig, parse_config
 from rover_tui.rover.simrun import SimRun
-from tests.rover.helpers import run_mission
+from rover_tui.sim.config import Fault, SimConfig, load_sim_config
+from tests.rover.helpers import ROOT, run_mission
 
 
 @pytest.mark.parametrize("telemetry_hz", [10.0, 20.0, 40.0])
@@ -58,3 +63,25 @@ def test_a_5_hz_loop_needs_a_longer_watchdog() -> None:
         parse_config("control_hz: 5\n")  # the default 0.2 s: one period
     with pytest.raises(ConfigError, match=r"at least 1\.5 ticks \(0\.3 s\)"):
         parse_config("control_hz: 5\nsafety: {watchdog_s: 0.25}\n")
+
+
+@pytest.mark.parametrize("config", ["nlos-episode", "dropouts", "motor-mismatch",
+                                    "imu-offset"])
+def test_a_5_hz_loop_rides_out_the_sim_configs_nuisances(config: str) -> None:
+    sim = load_sim_config(ROOT / "sim-configs" / f"{config}.yaml", DEFAULT_SITE)
+    _run, s = run_mission("square-1m", sim=sim, rover=parse_config(LEAN))
+    assert s["status"] == "completed", s
+    assert statistics.median(s["stop_errors_cm"]) < 3.5, s  # test_e2e_missions' bound
+
+
+def test_a_5_hz_loop_stops_within_its_control_cycle_when_the_imu_is_unplugged() -> None:
+    stopped: list[float] = []
+
+    def on_tick(run: SimRun, t: float) -> None:
+        if t >= 12.0 and not stopped and run.rig.motors.last_command.is_stop:
+            stopped.append(t)
+
+    sim = SimConfig(faults=(Fault("imu", unplug_at_s=12.0),))  # mid first leg
+    _run, s = run_mission("straight-3m", sim=sim, rover=parse_config(LEAN), on_tick=on_tick)
+    assert s["status"] == "fault" and "IMU port lost" in s["fault"], s
+    assert stopped and stopped[0] - 12.0 <= 0.2 + 1e-9, stopped

@@ -4,7 +4,8 @@
     .venv/bin/python bench/missions.py --quick    # 3 seeds, ~10 s realtime runs
     .venv/bin/python bench/missions.py --variants # where the runner's CPU goes (~6 min)
     .venv/bin/python bench/missions.py --lean     # both parts at 5 Hz control and
-                                                  # telemetry, a 0.4 s motor watchdog
+                                                  # telemetry, a 0.4 s motor watchdog,
+                                                  # fine ticks from 0.6 s before a stop
 
 Part 1 (accuracy and speed): each mission in missions/ with the default sim config
 (``SimConfig(seed=k)``) through the whole runner (``rover.simrun``: RoverCore, SimLoop, the
@@ -113,7 +114,7 @@ def pct(values: list[float], q: float) -> float:
 
 # -- part 1 ---------------------------------------------------------------------------------
 LEAN_CONFIG = "control_hz: 5\nsafety: {watchdog_s: 0.4}\nexecutor: {fine_horizon_s: 0.6}\n"
-LEAN_LINK = ", telemetry_hz: 5"
+LEAN_TELEMETRY_HZ = 5  # link.telemetry_hz: Part 2 writes the link section itself
 """``--lean``: the lightest loop the config allows with a watchdog to match (docs/runner-cpu.md):
 control and telemetry at 5 Hz, the motor watchdog at 0.4 s (the issue asks 0.2 s), and the
 executor's 50 Hz ticks from 0.6 s before a stop (0.25 s by default): with half the ranges
@@ -537,11 +538,14 @@ def main() -> int:
         return variants()
     seeds = args.seeds or (3 if args.quick else 20)
     seconds = 10.0 if args.quick else 30.0
-    extra, link = (LEAN_CONFIG, LEAN_LINK) if args.lean else ("", "")
-    rover = parse_config(extra + f"link: {{{link.lstrip(', ')}}}\n") if args.lean else None
+    extra, link, rover = "", "", None
+    if args.lean:
+        extra, link = LEAN_CONFIG, f", telemetry_hz: {LEAN_TELEMETRY_HZ}"
+        rover = parse_config(f"{extra}link: {{telemetry_hz: {LEAN_TELEMETRY_HZ}}}\n")
     print(machine())
     if args.lean:
-        print("--lean: " + (extra + "link: {" + link.lstrip(", ") + "}").replace("\n", "; "))
+        print(f"--lean: {extra.strip().replace(chr(10), '; ')}; "
+              f"link: {{telemetry_hz: {LEAN_TELEMETRY_HZ}}}")
     print(f"\nPart 1: {seeds} seeds per mission, default sim config, --speed max")
     rows, failures = run_seeds(seeds, rover)
     print()

@@ -121,6 +121,11 @@ executor's 50 Hz ticks from 0.6 s before a stop (0.25 s by default): with half t
 while cruising the estimate needs the fine ticks' ranges longer."""
 
 
+def lean_rover() -> RoverConfig:
+    """Part 1's rover config for ``--lean`` (Part 2 passes the same keys to the runner)."""
+    return parse_config(f"{LEAN_CONFIG}link: {{telemetry_hz: {LEAN_TELEMETRY_HZ}}}\n")
+
+
 def run_seeds(seeds: int, rover: RoverConfig | None = None
               ) -> tuple[dict[str, dict[str, list[float]]], list[str]]:
     rows: dict[str, dict[str, list[float]]] = {}
@@ -541,7 +546,7 @@ def main() -> int:
     extra, link, rover = "", "", None
     if args.lean:
         extra, link = LEAN_CONFIG, f", telemetry_hz: {LEAN_TELEMETRY_HZ}"
-        rover = parse_config(f"{extra}link: {{telemetry_hz: {LEAN_TELEMETRY_HZ}}}\n")
+        rover = lean_rover()
     print(machine())
     if args.lean:
         print(f"--lean: {extra.strip().replace(chr(10), '; ')}; "

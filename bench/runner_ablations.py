@@ -4,9 +4,10 @@
 
 Part 2 of ``bench/missions.py`` (the runner in hardware mode against the pty bridge, a
 straight mission, PII 5, IMU 100 Hz), with the runner changed in its own process by this
-script (it re-runs itself as the runner with ``--as-runner CASE``), to bound what a
-redesign could save. None of these is a valid runner: each drops a requirement, so the
-figures say which requirement the CPU budget is spent on, not what to ship.
+script (it re-runs itself as the runner with ``--as-runner CASE``) or through its config
+alone, to bound what a redesign could save. Most of these drop a requirement, so their
+figures say which requirement the CPU budget is spent on, not what to ship; the last two
+are configs the runner accepts (docs/runner-cpu.md, "What would meet it").
 
     base        the runner as shipped
     imu_last    of each IMU read (~10 samples), only the newest goes through the navigator
@@ -17,8 +18,13 @@ figures say which requirement the CPU budget is spent on, not what to ship.
     light_ticks while cruising, every other tick only reads the IMU and feeds the motors
                 (no filter, executor, telemetry or log): the most a 10 Hz inner heading
                 loop under a 5 Hz navigation loop could save
-    control_5   control at 5 Hz with the motor watchdog at 0.6 s (the issue asks 0.2 s,
-                which needs >= 10 Hz): half the wake-ups
+    control_5   ``control_hz: 5`` with the motor watchdog at 0.6 s and telemetry at 5 Hz
+                (the issue asks 0.2 s, which needs >= 7.5 Hz: ``WATCHDOG_MIN_TICKS``): half
+                the wake-ups
+    control_7_5 ``control_hz: 7.5`` and telemetry at 7.5 Hz: the slowest loop the 0.2 s
+                watchdog allows (drops nothing)
+    lean        ``bench/missions.py --lean``'s set: control and telemetry at 5 Hz, a 0.4 s
+                watchdog, fine ticks from 0.6 s before a stop (drops the 0.2 s watchdog)
 
 Rounds alternate the cases (the VM's speed drifts by ~10 % within minutes): compare the
 medians, and each case's ratio to ``base`` in the same rounds.
@@ -36,7 +42,18 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-CASES = ("base", "imu_last", "ranges_half", "telemetry_5", "light_ticks", "control_5")
+CASES = ("base", "imu_last", "ranges_half", "telemetry_5", "light_ticks", "control_5",
+         "control_7_5", "lean")
+
+
+def case_configs(missions: Any) -> dict[str, tuple[str, str]]:
+    """(extra rover config YAML, extra ``link:`` keys) of the cases made by config alone;
+    ``missions``: bench/missions.py (imported by the measuring process only, never by a
+    runner, whose imports are part of what is measured)."""
+    return {"telemetry_5": ("", ", telemetry_hz: 5"),
+            "control_5": ("control_hz: 5\nsafety: {watchdog_s: 0.6}\n", ", telemetry_hz: 5"),
+            "control_7_5": ("control_hz: 7.5\n", ", telemetry_hz: 7.5"),
+            "lean": (missions.LEAN_CONFIG, f", telemetry_hz: {missions.LEAN_TELEMETRY_HZ}")}
 
 
 def _imu_last() -> None:
@@ -104,22 +121,7 @@ def _light_ticks() -> None:
     _on_odd_calls(realtime.RealtimeLoop, "_tick", _light_tick)
 
 
-def _control_5() -> None:
-    from rover_tui.rover import motors, realtime
-
-    init = realtime.RealtimeLoop.__init__
-
-    def init_5hz(self: Any, *args: Any, **kwargs: Any) -> None:
-        kwargs["control_hz"] = 5.0
-        init(self, *args, **kwargs)
-
-    realtime.RealtimeLoop.__init__ = init_5hz  # type: ignore[method-assign]
-    make = motors.make_motors
-    motors.make_motors = lambda cfg, watchdog_s: make(cfg, 0.6)
-
-
-PATCHES = {"imu_last": _imu_last, "ranges_half": _ranges_half, "light_ticks": _light_ticks,
-           "control_5": _control_5}
+PATCHES = {"imu_last": _imu_last, "ranges_half": _ranges_half, "light_ticks": _light_ticks}
 
 
 def as_runner(case: str, argv: list[str]) -> int:
@@ -139,12 +141,14 @@ def measure(cases: list[str], rounds: int, seconds: float) -> int:
     import missions
 
     print(missions.machine())
+    configs = case_configs(missions)
     got: dict[str, list[float]] = {c: [] for c in cases}
     for r in range(rounds):
         for case in cases:
-            link = ", telemetry_hz: 5" if case == "telemetry_5" else ""
+            extra, link = configs.get(case, ("", ""))
             res = missions.split_process_cost(
-                seconds, runner_prefix=(__file__, "--as-runner", case), link_extra=link)
+                seconds, runner_prefix=(__file__, "--as-runner", case), extra_config=extra,
+                link_extra=link)
             if not res["completed"]:
                 raise RuntimeError(f"{case}: the mission did not complete")
             got[case].append(res["cpu_pct"])

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import statistics
+import sys
 from itertools import pairwise
+from pathlib import Path
 
 import pytest
 
@@ -18,6 +20,9 @@ from rover_tui.rover.config import LinkConfig, RoverConfig, parse_config
 from rover_tui.rover.simrun import SimRun
 from rover_tui.sim.config import Fault, SimConfig, load_sim_config
 from tests.rover.helpers import ROOT, run_mission
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+import missions
 
 
 @pytest.mark.parametrize("telemetry_hz", [10.0, 20.0, 40.0])
@@ -37,20 +42,19 @@ def test_every_tick_the_executor_asks_for_comes_on_time(telemetry_hz: float) -> 
     assert late == [], f"{len(late)} of {fine} wanted ticks late, first {late[:3]}"
 
 
-LEAN = ("control_hz: 5\nlink: {telemetry_hz: 5}\nsafety: {watchdog_s: 0.4}\n"
-        "executor: {fine_horizon_s: 0.6}\n")
-"""The lightest loop the config allows with its watchdog (docs/runner-cpu.md): the
-executor's 20 ms ticks still decide stops and turns, so the missions complete within the
-bounds the 10 Hz loop is tested to (a little less precisely: half the ranges)."""
+# The lightest loop the config allows with its watchdog, as bench/missions.py --lean runs
+# it (docs/runner-cpu.md): the executor's 20 ms ticks still decide stops and turns, so the
+# missions complete within the bounds the 10 Hz loop is tested to (a little less precisely:
+# half the ranges).
+LEAN = missions.lean_rover()
 
 
 @pytest.mark.parametrize("name", ["square-1m", "zigzag", "goto-and-wait"])
 def test_a_5_hz_loop_completes_the_missions(name: str) -> None:
-    rover = parse_config(LEAN)
-    run, s = run_mission(name, 1, rover=rover)
+    run, s = run_mission(name, 1, rover=LEAN)
     assert s["status"] == "completed", s
-    # test_e2e_missions' bounds for the shipped 10 Hz loop (this seed's 5 Hz square: stops
-    # up to 2.1 cm, a turn 1.9 deg off, against 1.5 cm and 0.9 deg at 10 Hz).
+    # test_e2e_missions' bounds for the shipped 10 Hz loop (this seed's lean square: stops
+    # up to 1.7 cm, turns within 0.5 deg, against 1.5 cm and 0.9 deg at 10 Hz).
     assert max(s["stop_errors_cm"]) < 3.0 and max(map(abs, s["heading_errors_deg"])) < 3.0, s
     assert s["cross_track_rmse_cm"] < 2.0, s
     assert run.loop.watchdog_trips == 0
@@ -69,7 +73,7 @@ def test_a_5_hz_loop_needs_a_longer_watchdog() -> None:
                                     "imu-offset"])
 def test_a_5_hz_loop_rides_out_the_sim_configs_nuisances(config: str) -> None:
     sim = load_sim_config(ROOT / "sim-configs" / f"{config}.yaml", DEFAULT_SITE)
-    _run, s = run_mission("square-1m", sim=sim, rover=parse_config(LEAN))
+    _run, s = run_mission("square-1m", sim=sim, rover=LEAN)
     assert s["status"] == "completed", s
     assert statistics.median(s["stop_errors_cm"]) < 3.5, s  # test_e2e_missions' bound
 
@@ -82,6 +86,6 @@ def test_a_5_hz_loop_stops_within_its_control_cycle_when_the_imu_is_unplugged() 
             stopped.append(t)
 
     sim = SimConfig(faults=(Fault("imu", unplug_at_s=12.0),))  # mid first leg
-    _run, s = run_mission("straight-3m", sim=sim, rover=parse_config(LEAN), on_tick=on_tick)
+    _run, s = run_mission("straight-3m", sim=sim, rover=LEAN, on_tick=on_tick)
     assert s["status"] == "fault" and "IMU port lost" in s["fault"], s
     assert stopped and stopped[0] - 12.0 <= 0.2 + 1e-9, stopped

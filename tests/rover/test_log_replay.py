@@ -17,6 +17,7 @@ import pytest
 
 from rover_tui.rover.replay import replay
 from rover_tui.rover.runlog import LogError, RunLog, read_log
+from rover_tui.sim.config import SimConfig
 from tests.rover.helpers import MISSIONS, ROOT, run_mission
 
 
@@ -76,8 +77,6 @@ def test_the_samples_the_runner_did_not_use_are_in_the_log_and_not_replayed(
         tmp_path: Path) -> None:
     """While the MTi's filter settles its samples are not used, but the log holds them
     (``imu_unused``, with the status word); a replay knows the kind and skips it."""
-    from rover_tui.sim.config import SimConfig
-
     path = tmp_path / "settle.jsonl"
     run, s = run_mission("straight-3m", sim=SimConfig(imu_filter_settle_s=2.0), log_path=path)
     assert s["status"] == "completed", s

@@ -10,10 +10,13 @@ import re
 from pathlib import Path
 
 import pytest
+from textual.app import App, ComposeResult
 from textual.screen import Screen
 from textual.widget import Widget
 
 from rover_tui.app import RoverApp
+from rover_tui.host.view import EventRow, EventSource
+from rover_tui.link.hostlink import LogLevel
 from rover_tui.screens.live import LiveScreen
 from rover_tui.widgets.banner import StatusBanner
 from rover_tui.widgets.event_log import EventLog
@@ -162,11 +165,6 @@ async def test_a_long_event_wraps_under_its_text_not_under_its_time() -> None:
     """A hanging indent: the continuation rows leave the time and source column blank, so a
     row that is the top one in view is never read as an event of its own; the log's own
     count of an event's rows (which keeps the newest event's start in view) matches."""
-    from textual.app import App, ComposeResult
-
-    from rover_tui.host.view import EventRow, EventSource
-    from rover_tui.link.hostlink import LogLevel
-
     class OneLog(App[None]):
         def compose(self) -> ComposeResult:
             yield EventLog()

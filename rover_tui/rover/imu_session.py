@@ -110,6 +110,7 @@ class ImuStats:
     bad_frames: int = 0
     errors: int = 0
     bring_ups: int = 0
+    unused_dropped: int = 0  # unused samples past _MAX_UNUSED, not kept for take_unused
 
 
 def output_configuration(rate_hz: int) -> tuple[OutputConfigEntry, ...]:
@@ -348,6 +349,8 @@ class ImuSession:
     def _unused(self, sample: UnusedImuSample) -> None:
         if len(self.unused) < _MAX_UNUSED:  # bounded for a caller that never takes them
             self.unused.append(sample)
+        else:
+            self.stats.unused_dropped += 1
 
     def _offset(self, candidate: float) -> float:
         """Sliding-window minimum of (read - uart - device) times (a monotone deque)."""

@@ -183,3 +183,7 @@ def test_unused_samples_not_taken_are_bounded() -> None:
         s.feed(b"".join(sample(100 * k + i, status=1) for i in range(100)), 1.0 + k)
     assert s.stats.filter_invalid == 1200 and len(s.unused) == 1000
     assert s.unused[0].packet_counter == 0  # the first ones: the start of the trouble
+    assert s.stats.unused_dropped == 200  # and what was not kept is counted
+    s.take_unused()
+    s.feed(sample(1200, status=1), 13.0)
+    assert len(s.unused) == 1 and s.stats.unused_dropped == 200

@@ -64,6 +64,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -361,7 +362,9 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
                        extra_config: str = "", imu_rate_hz: int = 100,
                        turns: bool = False, idle: bool = False,
                        link_extra: str = "", pages: bool = False,
-                       cpu_alone: str = "") -> dict[str, float]:
+                       cpu_alone: str = "",
+                       on_window: Callable[[str, int], None] | None = None,
+                       slack_s: float = 60.0) -> dict[str, float]:
     """The runner alone (hardware mode) against the pty bridge in another process.
     ``runner_prefix``: interpreter options for the runner (e.g. ``-m cProfile -o F``);
     ``extra_config``: more rover config YAML (e.g. ``control_hz: 20``); ``turns``: a
@@ -372,14 +375,17 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
     disturbs the runner's CPU figure); ``cpu_alone``: "pinned" puts the runner alone on the
     last CPU (the bridge and this process on the others), "awake" also keeps that CPU from
     idling between ticks (``CpuPinning``'s spinner), so the difference is what waking an idle vCPU
-    costs the runner."""
+    costs the runner. ``on_window(edge, pid)``: called with "start" and "end" (and the
+    runner's pid) where the measured window starts and ends (``bench/runner_work.py``
+    counts the runner's instructions in it); ``slack_s``: how long the bridge and this
+    process wait beyond the mission for the runner's start-up (longer under valgrind)."""
     plan = encode_plan(parse_mission(mission_text(seconds, turns)))
     with tempfile.TemporaryDirectory(prefix="rover-bench-") as tmp:
         d = Path(tmp)
         bridge = subprocess.Popen(
             [sys.executable, "-m", "rover_tui.sim.cli", "--sysfs", str(d / "sysfs"),
              "--link-dir", str(d / "links"), "--start=-150,200,0",
-             "--duration", str(seconds + 60)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+             "--duration", str(seconds + slack_s)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
         paths: dict[str, str] = {}
         while len(paths) < 3 and bridge.stdout is not None:
             line = bridge.stdout.readline()
@@ -408,19 +414,25 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
             else None
         cpu0 = wall0 = math.nan
         try:
-            deadline = time.monotonic() + seconds + 60
+            deadline = time.monotonic() + seconds + slack_s
             while op.phase != "done" and time.monotonic() < deadline:
                 op.step(0.02)
                 if idle and op.first_heartbeat_s is not None:
                     if math.isnan(cpu0) and time.monotonic() > op.first_heartbeat_s + 2.0:
+                        if on_window is not None:
+                            on_window("start", runner.pid)
                         cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
                     if time.monotonic() > wall0 + seconds:
                         break
                 if op.phase == "running" and math.isnan(cpu0):
+                    if on_window is not None:
+                        on_window("start", runner.pid)
                     cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
                 if probe is not None and not math.isnan(cpu0):
                     probe.step(time.monotonic() - wall0)
             cpu1, wall1 = proc_cpu_s(runner.pid), time.monotonic()
+            if on_window is not None and not math.isnan(cpu0):
+                on_window("end", runner.pid)
             hwm = proc_hwm_mb(runner.pid)
             ranges_s, ticks_s = log_rates(d / "run.jsonl", wall1 - wall0)
         finally:

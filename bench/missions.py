@@ -413,21 +413,23 @@ def split_process_cost(seconds: float, runner_prefix: tuple[str, ...] = (),
         pin = CpuPinning(runner.pid, bridge.pid, spin=cpu_alone == "awake") if cpu_alone \
             else None
         cpu0 = wall0 = math.nan
+
+        def window_starts() -> tuple[float, float]:
+            if on_window is not None:
+                on_window("start", runner.pid)
+            return proc_cpu_s(runner.pid), time.monotonic()
+
         try:
             deadline = time.monotonic() + seconds + slack_s
             while op.phase != "done" and time.monotonic() < deadline:
                 op.step(0.02)
                 if idle and op.first_heartbeat_s is not None:
                     if math.isnan(cpu0) and time.monotonic() > op.first_heartbeat_s + 2.0:
-                        if on_window is not None:
-                            on_window("start", runner.pid)
-                        cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
+                        cpu0, wall0 = window_starts()
                     if time.monotonic() > wall0 + seconds:
                         break
                 if op.phase == "running" and math.isnan(cpu0):
-                    if on_window is not None:
-                        on_window("start", runner.pid)
-                    cpu0, wall0 = proc_cpu_s(runner.pid), time.monotonic()
+                    cpu0, wall0 = window_starts()
                 if probe is not None and not math.isnan(cpu0):
                     probe.step(time.monotonic() - wall0)
             cpu1, wall1 = proc_cpu_s(runner.pid), time.monotonic()

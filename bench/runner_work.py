@@ -14,14 +14,17 @@ The counters are zeroed when the mission starts and dumped when it ends
 ``--cache`` also simulates the caches of the BeagleBone's Cortex-A8 (32 KB 4-way L1
 instruction and data caches, a 256 KB 8-way L2, 64-byte lines) and counts their misses:
 what the runner's memory footprint would cost on the rover, where a miss to DRAM costs
-~100 cycles of its 1 GHz core. The counts are of x86-64 code, not ARM's: they compare
+100-200 cycles of its 1 GHz core. The counts are of x86-64 code, not ARM's: they compare
 configs and changes, they are not the rover's cycle count.
 
 Cases are ``bench/runner_ablations.py``'s config cases (base, telemetry_5, control_5,
-control_7_5, lean). Under valgrind the runner runs ~10x (``--cache``: ~30x) slower, still
-in real time at these rates (a tick takes a few ms of its 100 ms period); its timed CPU is
-meaningless there and not printed. Needs ``valgrind`` on the PATH (Debian's package
-``valgrind``); without it the script says so and exits 0, so ``make bench`` runs anywhere.
+control_7_5, lean). Valgrind executes ~170 M instructions a second here (``--cache``: ~90 M;
+a one-off timing, ~50x and ~90x slower than natively), so a 2 M-instruction cruising tick
+takes ~12 ms (~22 ms) of its 100 ms period and the loop keeps real time (9.9-10.3 ticks/s
+in the counted 20 s missions, 10.4-10.5 in bench/missions.py's timed 30 s ones); the 20 ms
+ticks near a stop may run late under the cache model. The timed CPU is meaningless there
+and not printed. Needs ``valgrind`` on the PATH (Debian's package ``valgrind``); without
+it the script says so and exits 0, so ``make bench`` runs anywhere.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-STARTUP_SLACK_S = 300.0  # the runner's start-up under valgrind: ~1 min with the caches
+STARTUP_SLACK_S = 300.0  # start-up under valgrind: 61 s to the log's header with --cache
 CORTEX_A8 = ("--cache-sim=yes", "--I1=32768,4,64", "--D1=32768,4,64", "--LL=262144,8,64")
 
 
@@ -72,10 +75,10 @@ class Counting:
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     def counts(self) -> dict[str, int]:
-        dumps = sorted(self.out_dir.glob(f"cg.{self.pid}.*"))  # cg.PID.1: the first dump
-        if self.pid is None or not dumps:
+        first = self.out_dir / f"cg.{self.pid}.1"  # callgrind numbers its dumps from 1
+        if self.pid is None or not first.exists():
             raise RuntimeError("callgrind wrote no dump of the mission")
-        return read_callgrind(dumps[0])
+        return read_callgrind(first)
 
 
 def run_case(missions: Any, case_config: tuple[str, str], seconds: float, cache: bool,

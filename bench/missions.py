@@ -235,7 +235,9 @@ class PageProbe:
     the kernel's referenced bits (``/proc/PID/clear_refs``, needs root) and counts them again
     (``Referenced`` in ``smaps``, per mapping) a window later, from 2 s into the run, 20
     times. A cold page costs a TLB walk and cache misses after each sleep: on the dev VM
-    ~0.3 us each (``--variants``), so this count explains much of a tick's cost.
+    ~0.3 us each (``--variants``), so this count explains much of a tick's cost. A lower
+    bound where the kernel runs DAMON, which clears the bits of the pages it samples too
+    (a few per cent of them on the dev VM's AMD host).
     ``by_mapping``: the pages per window by what they are (``_mapping_name``)."""
 
     WINDOW_S = 0.1

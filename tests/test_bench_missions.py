@@ -52,4 +52,7 @@ def test_page_probe_counts_the_pages_a_process_touches() -> None:
         probe.step(t)  # counts them
         t += 0.01
     assert not probe.error
-    assert 3000 <= probe.median() <= 8000  # not every page of the process (~14k here)
+    # At least most of the 3000: a kernel running DAMON (the AMD host's, 2026-12-25) clears
+    # the accessed bits of the pages it samples too, so up to a few per cent go uncounted
+    # (medians 2938-3523 in 30 tries there, 2903 in a failed run); not every page (~14k).
+    assert 2700 <= probe.median() <= 8000
